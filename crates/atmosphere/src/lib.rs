@@ -1,0 +1,2 @@
+//! cloudfit-atmosphere.
+#![deny(missing_docs)]

@@ -1,0 +1,2 @@
+//! The `cloudfit` command-line tool.
+fn main() {}

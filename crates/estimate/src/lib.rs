@@ -1,0 +1,2 @@
+//! cloudfit-estimate.
+#![deny(missing_docs)]

@@ -1,0 +1,2 @@
+//! cloudfit-ga.
+#![deny(missing_docs)]

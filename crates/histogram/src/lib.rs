@@ -1,0 +1,2 @@
+//! cloudfit-histogram.
+#![deny(missing_docs)]

@@ -1,0 +1,2 @@
+//! cloudfit-integrator.
+#![deny(missing_docs)]

@@ -1,0 +1,2 @@
+//! cloudfit-lightpath.
+#![deny(missing_docs)]

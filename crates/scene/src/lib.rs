@@ -1,0 +1,2 @@
+//! cloudfit-scene.
+#![deny(missing_docs)]

@@ -1,0 +1,1 @@
+//! procedural (to be written).

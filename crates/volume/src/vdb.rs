@@ -1,0 +1,1 @@
+//! vdb (to be written).

@@ -1,0 +1,1 @@
+//! vol (to be written).
