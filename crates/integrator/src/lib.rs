@@ -1,2 +1,5 @@
-//! cloudfit-integrator.
+//! Single-scattering cloud rendering (paper eq. 1-4).
 #![deny(missing_docs)]
+
+mod params;
+pub use params::Params;

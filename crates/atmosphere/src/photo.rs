@@ -1,0 +1,1 @@
+//! The sky and cloud of a photograph (to be written).
