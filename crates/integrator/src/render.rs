@@ -1,0 +1,216 @@
+//! The full-quality renderer: paper eq. 1-4 per pixel, marched at a fine step.
+
+use cloudfit_atmosphere::{Sky, through_air};
+use cloudfit_lightpath::{CLOUD_DEPTH_THRESHOLD, Camera, Medium, SunDepth};
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::{IntegratorError, Params, attenuated_mass, sun_segment};
+
+/// What a render needs besides the parameters: the cloud, its sun depths, the camera and the light.
+#[derive(Clone, Debug)]
+pub struct Setup<'a> {
+    /// The density grid and its empty-space structure.
+    pub medium: &'a Medium<'a>,
+    /// The sun density depth for the sun direction of the scene.
+    pub sun_depth: &'a SunDepth,
+    /// The camera.
+    pub camera: &'a Camera,
+    /// Linear RGB sun radiance I_l (isotropic phase function folded in).
+    pub sun_color: [f64; 3],
+    /// The sky behind each pixel, I_sky.
+    pub sky: &'a Sky,
+    /// Camera-to-cloud distance d_c of eq. 4.
+    pub air_distance: f64,
+}
+
+impl Setup<'_> {
+    /// Checks the light and the sky against the camera.
+    ///
+    /// # Errors
+    /// [`IntegratorError::Setup`] for a negative or non-finite sun colour or distance, or an image
+    /// sky whose size differs from the camera's.
+    pub fn validate(&self) -> Result<(), IntegratorError> {
+        if !self.sun_color.iter().all(|c| c.is_finite() && *c >= 0.0) {
+            return Err(IntegratorError::Setup(format!(
+                "sun colour {:?} must be finite and >= 0",
+                self.sun_color
+            )));
+        }
+        if !(self.air_distance.is_finite() && self.air_distance >= 0.0) {
+            return Err(IntegratorError::Setup(format!(
+                "atmosphere distance {} must be finite and >= 0",
+                self.air_distance
+            )));
+        }
+        if let Sky::Image {
+            width,
+            height,
+            radiance,
+        } = self.sky
+        {
+            if (*width, *height) != (self.camera.width(), self.camera.height())
+                || radiance.len() != width * height
+            {
+                return Err(IntegratorError::Setup(format!(
+                    "sky image of {width}x{height} for a camera of {}x{}",
+                    self.camera.width(),
+                    self.camera.height()
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Settings of the full-quality renderer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderConfig {
+    /// Longest segment along a view ray, in units of the smallest voxel edge.
+    pub step: f64,
+}
+
+impl Default for RenderConfig {
+    fn default() -> Self {
+        Self { step: 0.125 }
+    }
+}
+
+/// A rendered image: linear RGB radiance per pixel and which pixels see the cloud.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Linear RGB, row major (`y * width + x`), `y = 0` at the top.
+    pub pixels: Vec<[f32; 3]>,
+    /// `true` where the pixel's ray meets the cloud (density depth above
+    /// [`CLOUD_DEPTH_THRESHOLD`]).
+    pub cloud: Vec<bool>,
+}
+
+/// The cloud's own light along one view ray before the air (eq. 1), split into its
+/// parameter-linear parts for one extinction: `I_c = I_l (albedo * sun + ambient * ambient_mass) +
+/// I_sky * transmittance`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RayTerms {
+    /// `integral rho e^(-kappa tau) e^(-kappa tau_s) dt` (the term beta multiplies).
+    pub sun: f64,
+    /// `integral rho e^(-kappa tau) dt = (1 - e^(-kappa tau(T))) / kappa` (the term I_m
+    /// multiplies).
+    pub ambient: f64,
+    /// `e^(-kappa tau(T))`, the view ray's transmittance through the cloud.
+    pub transmittance: f64,
+    /// tau(T), the view ray's density depth.
+    pub view_depth: f64,
+}
+
+impl RayTerms {
+    /// Combines the terms into the pixel radiance of eq. 1 and 4 for one channel.
+    #[inline]
+    pub fn radiance(
+        &self,
+        params: &Params,
+        channel: usize,
+        sun_color: f64,
+        sky: f64,
+        air_distance: f64,
+    ) -> f64 {
+        let cloud = sun_color * (params.albedo * self.sun + params.ambient * self.ambient)
+            + sky * self.transmittance;
+        through_air(cloud, sky, params.air_extinction[channel], air_distance)
+    }
+}
+
+/// The terms of eq. 1 along the ray `origin + t * direction` for `extinction`, marched with
+/// segments of at most `step` world units; each segment is integrated exactly for its constant
+/// density (DESIGN section 7).
+pub fn ray_terms(
+    medium: &Medium<'_>,
+    sun_depth: &SunDepth,
+    origin: DVec3,
+    direction: DVec3,
+    extinction: f64,
+    step: f64,
+) -> RayTerms {
+    let grid = medium.grid();
+    let mut view_depth = 0.0f64;
+    let mut sun = 0.0f64;
+    // Consecutive segments share an end point: look its sun depth up once.
+    let mut last_end: Option<(f64, f64)> = None;
+    medium.march(origin, direction, 0.0, f64::INFINITY, step, |segment| {
+        if segment.mass <= 0.0 {
+            last_end = None;
+            return;
+        }
+        let sun_start = match last_end {
+            Some((t, depth)) if t == segment.t_start => depth,
+            _ => sun_depth.at_refined(grid, segment.start),
+        };
+        let sun_end = sun_depth.at_refined(grid, segment.end);
+        last_end = Some((segment.t_start + segment.length, sun_end));
+        sun += sun_segment(extinction, view_depth, segment.mass, sun_start, sun_end);
+        view_depth += segment.mass;
+    });
+    RayTerms {
+        sun,
+        ambient: attenuated_mass(extinction, view_depth),
+        transmittance: (-extinction * view_depth).exp(),
+        view_depth,
+    }
+}
+
+/// Renders the image of eq. 1 and 4 for `params`, rows in parallel.
+///
+/// Pixels whose ray misses the cloud show the sky exactly.
+///
+/// # Errors
+/// [`IntegratorError::Params`] for a negative or non-finite parameter, or the errors of
+/// [`Setup::validate`].
+pub fn render(
+    setup: &Setup<'_>,
+    params: &Params,
+    config: &RenderConfig,
+) -> Result<Image, IntegratorError> {
+    params.validate().map_err(IntegratorError::Params)?;
+    setup.validate()?;
+    let camera = setup.camera;
+    let (width, height) = (camera.width(), camera.height());
+    let step = config.step.max(1e-3) * setup.medium.grid().voxel_size().min_element();
+    let mut pixels = vec![[0.0f32; 3]; width * height];
+    let mut cloud = vec![false; width * height];
+    pixels
+        .par_chunks_mut(width)
+        .zip(cloud.par_chunks_mut(width))
+        .enumerate()
+        .for_each(|(y, (row, row_cloud))| {
+            for x in 0..width {
+                let direction = camera.ray_direction(x, y);
+                let sky = setup.sky.radiance(x, y, direction);
+                let terms = ray_terms(
+                    setup.medium,
+                    setup.sun_depth,
+                    camera.position(),
+                    direction,
+                    params.extinction,
+                    step,
+                );
+                if terms.view_depth > CLOUD_DEPTH_THRESHOLD {
+                    row_cloud[x] = true;
+                    row[x] = [0, 1, 2].map(|c| {
+                        terms.radiance(params, c, setup.sun_color[c], sky[c], setup.air_distance)
+                            as f32
+                    });
+                } else {
+                    row[x] = sky.map(|v| v as f32);
+                }
+            }
+        });
+    Ok(Image {
+        width,
+        height,
+        pixels,
+        cloud,
+    })
+}
