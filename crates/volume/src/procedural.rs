@@ -254,35 +254,47 @@ impl CloudModel {
     /// Density at voxel-frame point `p`, whose signed distance to the puffs' union is `distance`.
     fn density(&self, p: DVec3, distance: f64) -> f32 {
         let q = [p.x as f32, p.y as f32, p.z as f32].map(|c| c * self.frequency);
-        // Billow noise: a sum of |gradient noise| over octaves, in [0, 1].
-        let mut billow = 0.0f32;
-        let mut weight = 1.0f32;
-        let mut total_weight = 0.0f32;
-        let mut first_octave = 0.0f32;
-        for (octave, offset) in self.octave_offsets.iter().enumerate() {
+        let octave = |octave: usize| {
             let scale = (1u32 << octave) as f32;
-            let n = self.noise.sample([
+            let offset = self.octave_offsets[octave];
+            self.noise.sample([
                 q[0] * scale + offset[0],
                 q[1] * scale + offset[1],
                 q[2] * scale + offset[2],
-            ]);
-            if octave == 0 {
-                first_octave = n;
+            ])
+        };
+        let first_octave = octave(0);
+        // Noise moves the surface by -0.5 to 1.5 amplitudes, so deep inside the body (or well
+        // above the base) the value is already known to be on the full side of the soft edge:
+        // skipping the noise there changes nothing.
+        let body = if distance + 0.5 * self.amplitude <= -self.softness {
+            f64::NEG_INFINITY
+        } else {
+            // Billow noise: a sum of |gradient noise| over octaves, in [0, 1].
+            let mut billow = first_octave.abs();
+            let mut weight = 1.0f32;
+            let mut total_weight = 1.0f32;
+            for n in 1..OCTAVES {
+                weight *= 0.5;
+                billow += weight * octave(n).abs();
+                total_weight += weight;
             }
-            billow += weight * n.abs();
-            total_weight += weight;
-            weight *= 0.5;
-        }
-        let billow = f64::from((billow / total_weight).clamp(0.0, 1.0));
-        // Crests push the surface out by up to 1.5 amplitudes, creases pull it in by 0.5.
-        let body = distance - self.amplitude * (2.0 * billow - 0.5);
+            let billow = f64::from((billow / total_weight).clamp(0.0, 1.0));
+            // Crests push the surface out by up to 1.5 amplitudes, creases pull it in by 0.5.
+            distance - self.amplitude * (2.0 * billow - 0.5)
+        };
         // The base is a plane, frayed a little.
-        let base_noise = self.noise.sample([
-            q[0] * 2.0 + self.base_offset[0],
-            q[1] * 2.0 + self.base_offset[1],
-            q[2] * 2.0 + self.base_offset[2],
-        ]);
-        let base = self.base_y - p.y + 0.2 * self.amplitude * f64::from(base_noise);
+        let base_fray = 0.2 * self.amplitude;
+        let base = if self.base_y - p.y + base_fray <= -self.softness {
+            f64::NEG_INFINITY
+        } else {
+            let base_noise = self.noise.sample([
+                q[0] * 2.0 + self.base_offset[0],
+                q[1] * 2.0 + self.base_offset[1],
+                q[2] * 2.0 + self.base_offset[2],
+            ]);
+            self.base_y - p.y + base_fray * f64::from(base_noise.clamp(-1.0, 1.0))
+        };
         let signed = body.max(base);
         let edge = smoothstep((-signed / self.softness).clamp(0.0, 1.0));
         // Inside, the density varies slowly around 0.85.
@@ -416,11 +428,11 @@ impl GradientNoise {
     }
 
     fn sample(&self, p: [f32; 3]) -> f32 {
-        let cell = p.map(f32::floor);
-        let [x, y, z] = [p[0] - cell[0], p[1] - cell[1], p[2] - cell[2]];
+        let cell = p.map(floor);
+        let [x, y, z] = [0, 1, 2].map(|axis| p[axis] - cell[axis] as f32);
         // Lattice coordinates wrap at 256 (the permutation's period); two's complement keeps
         // negative ones consistent.
-        let [ix, iy, iz] = cell.map(|c| (c as i32 & 255) as usize);
+        let [ix, iy, iz] = cell.map(|c| (c & 255) as usize);
         let [u, v, w] = [x, y, z].map(fade);
         let perm = &self.permutation;
         let hash = |dx: usize, dy: usize, dz: usize| {
@@ -443,6 +455,14 @@ impl GradientNoise {
         let x11 = lerp(corner(0, 1, 1), corner(1, 1, 1), u);
         lerp(lerp(x00, x10, v), lerp(x01, x11, v), w)
     }
+}
+
+/// `x.floor()` as an integer, without the library call `f32::floor` becomes on baseline x86-64
+/// (the noise's hottest line). Saturates far outside the `i32` range, where the noise wraps
+/// anyway.
+fn floor(x: f32) -> i32 {
+    let truncated = x as i32;
+    truncated - i32::from((truncated as f32) > x)
 }
 
 /// Perlin's quintic fade `6t^5 - 15t^4 + 10t^3`.
