@@ -145,7 +145,7 @@ impl CloudModel {
         let softness = (config.edge_softness * height).max(0.5);
         let amplitude = config.noise_amplitude * height;
         let reach = 1.5 * amplitude + 1.0;
-        // Room a puff's surface must leave to the margins: what noise and the soft edge add.
+        // Room a puff's surface must leave to the margins: what the noise can add, and a little.
         let clearance = 1.5 * amplitude + 0.5;
         let noise = GradientNoise::new(&mut rng);
         let mut offset = || std::array::from_fn(|_| rng.random_range(0.0..256.0f32));
@@ -305,7 +305,7 @@ impl CloudModel {
     /// 0 on voxels whose centre `c` lies in the margin next to either face of an axis of `n`
     /// voxels, rising smoothly to 1 over `taper` voxels inside it.
     fn window(&self, c: f64, n: usize) -> f64 {
-        let from_face = (c - (self.margin - 0.5)).min(n as f64 - self.margin - 0.5 - c);
+        let from_face = (c - (self.margin - 0.5)).min(n as f64 - self.margin + 0.5 - c);
         smoothstep((from_face / self.taper).clamp(0.0, 1.0))
     }
 }
