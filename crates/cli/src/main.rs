@@ -1,2 +1,236 @@
-//! The `cloudfit` command-line tool.
-fn main() {}
+//! The `cloudfit` command-line tool: parse, call one library function, print.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use cloudfit_estimate::{
+    DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, Progress, RenderJob, SearchConfig,
+};
+use cloudfit_integrator::RenderConfig;
+
+/// Estimate the rendering parameters of a volumetric cloud from one photograph.
+#[derive(Parser)]
+#[command(name = "cloudfit", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the whole job on a built-in procedural cloud and a synthetic photo with known
+    /// parameters, and print truth against estimate.
+    Demo {
+        /// Folder for the inputs and outputs.
+        #[arg(long, default_value = "cloudfit-demo")]
+        out: PathBuf,
+        /// Seed of every random choice.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Estimate extinction, albedo, ambient and air extinction from a photo.
+    Estimate {
+        /// The scene file (scene.json).
+        #[arg(long)]
+        scene: PathBuf,
+        /// The photo (PNG or JPEG); its size is the image size.
+        #[arg(long)]
+        photo: PathBuf,
+        /// A cloud mask (white = cloud) to use instead of the automatic one.
+        #[arg(long)]
+        mask: Option<PathBuf>,
+        /// Seed of every random choice.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Individuals per generation.
+        #[arg(long)]
+        population: Option<usize>,
+        /// Most generations.
+        #[arg(long)]
+        generations: Option<usize>,
+        /// Run the paper's algorithm exactly, without refinements.
+        #[arg(long)]
+        paper: bool,
+        /// Longest side of the working image (larger photos are estimated at this size).
+        #[arg(long, default_value_t = DEFAULT_MAX_SIZE)]
+        max_size: usize,
+        /// The folder to write the results into.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Render a scene with given parameters into an EXR (linear float) or PNG (sRGB 8-bit).
+    Render {
+        /// The scene file (scene.json).
+        #[arg(long)]
+        scene: PathBuf,
+        /// The parameters file (params.json).
+        #[arg(long)]
+        params: PathBuf,
+        /// The image to write, ending in .exr or .png.
+        #[arg(long)]
+        out: PathBuf,
+        /// The photo whose sky to use when the scene's sky is "photo".
+        #[arg(long)]
+        photo: Option<PathBuf>,
+        /// A cloud mask for that photo.
+        #[arg(long)]
+        mask: Option<PathBuf>,
+    },
+    /// Print a volume's dimensions, bounds and density statistics.
+    Info {
+        /// The volume (.npy, .vol or .vdb).
+        volume: PathBuf,
+        /// The grid to read from a file holding several (OpenVDB).
+        #[arg(long)]
+        grid: Option<String>,
+    },
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// A progress display: a bar on a terminal, a line every few steps otherwise.
+fn progress_reporter() -> impl FnMut(&Progress) {
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{prefix:>7} [{bar:40}] {pos}/{len} {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar
+    });
+    let mut last_phase = "";
+    move |p: &Progress| match &bar {
+        Some(bar) => {
+            if p.phase != last_phase {
+                last_phase = p.phase;
+                bar.set_prefix(p.phase);
+                bar.set_length(p.total.max(1) as u64);
+                bar.set_position(0);
+            }
+            if p.total == 0 {
+                bar.set_length(p.step as u64);
+            }
+            bar.set_position(p.step as u64);
+            bar.set_message(format!("best similarity {:.5}", p.best));
+        }
+        None => {
+            if p.phase != last_phase || p.step.is_multiple_of(10) {
+                last_phase = p.phase;
+                eprintln!("{} step {}: best similarity {:.5}", p.phase, p.step, p.best);
+            }
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Demo { out, seed } => {
+            let outcome = cloudfit_estimate::run_demo(&out, seed, &mut progress_reporter())
+                .context("demo failed")?;
+            println!(
+                "{:<18} {:>10} {:>10} {:>9}",
+                "parameter", "truth", "estimate", "error"
+            );
+            for (name, truth, estimate, error) in outcome.table() {
+                println!(
+                    "{name:<18} {truth:>10.4} {estimate:>10.4} {:>8.3}%",
+                    100.0 * error
+                );
+            }
+            let t = &outcome.report.timings;
+            println!(
+                "similarity {:.5}; {:.2} s in all (precompute {:.2} s, search {:.2} s, final render {:.2} s)",
+                outcome.report.similarity,
+                t.total,
+                t.sun_depth + t.view_samples,
+                t.ga + t.refine,
+                t.final_render
+            );
+            println!("outputs in {}", out.display());
+        }
+        Command::Estimate {
+            scene,
+            photo,
+            mask,
+            seed,
+            population,
+            generations,
+            paper,
+            max_size,
+            out,
+        } => {
+            let mut search = if paper {
+                SearchConfig::paper(seed)
+            } else {
+                SearchConfig::default_with_seed(seed)
+            };
+            if let Some(population) = population {
+                search.population = population;
+            }
+            if let Some(generations) = generations {
+                search.generations = generations;
+            }
+            let job = EstimateJob {
+                scene,
+                photo,
+                mask,
+                out_dir: out.clone(),
+                search,
+                precompute: PrecomputeConfig::default(),
+                max_size,
+            };
+            let report = cloudfit_estimate::run_estimate(&job, &mut progress_reporter())?;
+            let p = &report.params;
+            println!(
+                "extinction {:.5}  albedo {:.5}  ambient {:.5}  air_extinction [{:.4}, {:.4}, {:.4}]",
+                p.extinction,
+                p.albedo,
+                p.ambient,
+                p.air_extinction[0],
+                p.air_extinction[1],
+                p.air_extinction[2]
+            );
+            println!(
+                "similarity {:.5} after {} generations, {:.2} s; results in {}",
+                report.similarity,
+                report.generations,
+                report.timings.total,
+                out.display()
+            );
+        }
+        Command::Render {
+            scene,
+            params,
+            out,
+            photo,
+            mask,
+        } => {
+            let job = RenderJob {
+                scene,
+                params,
+                out: out.clone(),
+                photo,
+                mask,
+                render: RenderConfig::default(),
+            };
+            let (w, h, cloud) = cloudfit_estimate::run_render(&job)?;
+            println!("wrote {} ({w}x{h}, {cloud} cloud pixels)", out.display());
+        }
+        Command::Info { volume, grid } => {
+            let data = cloudfit_volume::read_volume(&volume, grid.as_deref())?;
+            print!("{}", cloudfit_estimate::volume_info(&data));
+        }
+    }
+    Ok(())
+}

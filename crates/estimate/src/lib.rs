@@ -1,2 +1,52 @@
-//! cloudfit-estimate.
+//! The estimation pipeline of paper section 5: from a cloud volume and one photo to the rendering
+//! parameters that make the render's colours match the photo.
+//!
+//! The primary thing provided by this crate is [`run_estimate`], the whole job of
+//! `cloudfit estimate`: it precomputes the parameter-free light paths once ([`Stage`]), compares
+//! histograms of renders with the photo's ([`Objective`], eq. 5, with the per-channel air search
+//! of eq. 4), searches extinction, albedo and ambient with a binary genetic algorithm and then
+//! refines all six parameters below the genes' grid ([`search`]), and writes the parameters, the
+//! render, the composite, the convergence plot and a report. [`run_render`] is `cloudfit render`,
+//! [`run_demo`] is `cloudfit demo`, and [`synth_case`] makes the synthetic photos that the demo
+//! and `cargo xtask validate` estimate back.
+//!
+//! It is not a renderer (see `cloudfit-integrator`) nor a command-line tool (see `cloudfit`).
+//!
+//! ```no_run
+//! use cloudfit_estimate::{EstimateJob, PrecomputeConfig, SearchConfig, run_estimate};
+//!
+//! let job = EstimateJob {
+//!     scene: "scene.json".into(),
+//!     photo: "photo.jpg".into(),
+//!     mask: None,
+//!     out_dir: "result".into(),
+//!     search: SearchConfig::default_with_seed(1),
+//!     precompute: PrecomputeConfig::default(),
+//!     max_size: cloudfit_estimate::DEFAULT_MAX_SIZE,
+//! };
+//! let report = run_estimate(&job, &mut |_| {})?;
+//! println!("extinction {}", report.params.extinction);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 #![deny(missing_docs)]
+
+mod demo;
+mod error;
+mod ga_bridge;
+mod objective;
+mod pipeline;
+pub mod plot;
+mod prepare;
+mod search;
+mod synth;
+mod transport;
+
+pub use demo::{DemoOutcome, compare, demo_spec, run_demo};
+pub use error::EstimateError;
+pub use objective::{AirSearch, Evaluation, Metric, Objective};
+pub use pipeline::{
+    DEFAULT_MAX_SIZE, EstimateJob, EstimateReport, RenderJob, Timings, run_estimate, run_render,
+};
+pub use prepare::{PrecomputeConfig, Stage, volume_info};
+pub use search::{HistoryEntry, Progress, Range, SearchConfig, SearchResult, search};
+pub use synth::{SynthCase, SynthFiles, SynthSpec, framing_camera, synth_case, write_synth_case};

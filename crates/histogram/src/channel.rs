@@ -205,6 +205,51 @@ impl ChannelHistogram {
         Ok(numerator / (self_total as f64 * other_total as f64))
     }
 
+    /// The earth mover's distance (Wasserstein-1) between this histogram and raw counts summing
+    /// to `total`, in levels: `sum_i |H_a(i) - H_b(i)|` over the normalised cumulative
+    /// histograms. Unlike the L1 distance of eq. 5 it grows in proportion to how far the values
+    /// moved, not only to how many changed level, so it stays informative near an optimum: a
+    /// whole histogram shifted by `s` levels is at distance exactly `s`.
+    ///
+    /// ```
+    /// use cloudfit_histogram::ChannelHistogram;
+    ///
+    /// let photo = ChannelHistogram::from_counts(vec![0, 2, 0, 0])?;
+    /// assert_eq!(photo.emd_counts(&[0, 0, 0, 5], 5)?, 2.0);
+    /// assert_eq!(photo.emd_counts(&[0, 7, 0, 0], 7)?, 0.0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    ///
+    /// # Errors
+    ///
+    /// As [`l1_distance_counts`](Self::l1_distance_counts).
+    pub fn emd_counts(&self, counts: &[u32], total: u32) -> Result<f64, HistogramError> {
+        if counts.len() != self.counts.len() {
+            return Err(HistogramError::LevelMismatch {
+                left: self.counts.len(),
+                right: counts.len(),
+            });
+        }
+        if total == 0 {
+            return Err(HistogramError::Empty);
+        }
+        // Integer cumulative sums scaled to a common denominator T_a T_b: exact and symmetric.
+        let (self_total, other_total) = (i128::from(self.total), i128::from(total));
+        let (mut cum_self, mut cum_other, mut sum) = (0i128, 0i128, 0i128);
+        for (&mine, &theirs) in self.counts.iter().zip(counts) {
+            cum_self += i128::from(mine);
+            cum_other += i128::from(theirs);
+            sum += (cum_self * other_total - cum_other * self_total).abs();
+        }
+        if cum_other != other_total {
+            return Err(HistogramError::TotalMismatch {
+                sum: cum_other as u64,
+                total,
+            });
+        }
+        Ok(sum as f64 / (self_total as f64 * other_total as f64))
+    }
+
     /// The per-channel similarity of eq. 5, `1 / (L1 + 1)`, of this histogram and raw counts
     /// summing to `total`; in [1/3, 1]. See [`l1_distance_counts`](Self::l1_distance_counts).
     ///

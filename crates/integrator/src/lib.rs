@@ -1,7 +1,8 @@
 //! Single-scattering cloud rendering: paper eq. 1 through the cloud, eq. 4 through the air.
 //!
 //! The primary things provided by this crate are [`render`], the full-quality renderer for final
-//! images and relighting, and [`Params`], the parameters the estimation searches for.
+//! images and relighting, [`Evaluator`], which renders many parameter sets from precomputed view
+//! samples, and [`Params`], the parameters the estimation searches for.
 //! [`ray_terms`] splits one ray's integral into the parts that the albedo and the ambient term
 //! multiply, which is what makes a search over many parameter sets cheap.
 //!
@@ -43,11 +44,13 @@
 #![deny(missing_docs)]
 
 mod error;
+mod evaluator;
 mod params;
 mod render;
 mod segment;
 
 pub use error::IntegratorError;
+pub use evaluator::{CloudTerms, EARLY_EXIT_TRANSMITTANCE, Evaluator, EvaluatorConfig};
 pub use params::Params;
 pub use render::{Image, RayTerms, RenderConfig, Setup, ray_terms, render};
 pub use segment::{attenuated_mass, sun_segment};

@@ -48,16 +48,14 @@ impl Setup<'_> {
             height,
             radiance,
         } = self.sky
+            && ((*width, *height) != (self.camera.width(), self.camera.height())
+                || radiance.len() != width * height)
         {
-            if (*width, *height) != (self.camera.width(), self.camera.height())
-                || radiance.len() != width * height
-            {
-                return Err(IntegratorError::Setup(format!(
-                    "sky image of {width}x{height} for a camera of {}x{}",
-                    self.camera.width(),
-                    self.camera.height()
-                )));
-            }
+            return Err(IntegratorError::Setup(format!(
+                "sky image of {width}x{height} for a camera of {}x{}",
+                self.camera.width(),
+                self.camera.height()
+            )));
         }
         Ok(())
     }

@@ -1,1 +1,0 @@
-//! The sky and cloud of a photograph (to be written).

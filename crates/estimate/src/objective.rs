@@ -1,0 +1,199 @@
+//! The similarity of a parameter set to the photo, with the per-channel air search (paper
+//! section 5): the part of the search that runs for every individual.
+
+use cloudfit_histogram::{ChannelHistogram, srgb_code};
+use cloudfit_integrator::CloudTerms;
+
+/// How the air extinction kappa_s of each channel is searched.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct AirSearch {
+    /// Smallest value searched.
+    pub min: f64,
+    /// Largest value searched.
+    pub max: f64,
+    /// Step of the exhaustive scan (the paper: 0.1 over 0..2).
+    pub step: f64,
+    /// Golden-section iterations after the scan, around its best value (0: the paper's scan
+    /// alone).
+    pub refine_iterations: usize,
+}
+
+impl AirSearch {
+    /// The paper's search: 0..2 in steps of 0.1, no refinement.
+    pub const PAPER: AirSearch = AirSearch {
+        min: 0.0,
+        max: 2.0,
+        step: 0.1,
+        refine_iterations: 0,
+    };
+
+    /// The scan's values.
+    fn grid(&self) -> impl Iterator<Item = f64> + '_ {
+        let n = ((self.max - self.min) / self.step + 1e-9).floor() as usize;
+        (0..=n).map(move |i| (self.min + i as f64 * self.step).min(self.max))
+    }
+}
+
+/// What a channel's render histogram is scored by against the photo's (higher is better).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Metric {
+    /// The paper's eq. 5 term, `1 / (L1 + 1)`.
+    Similarity,
+    /// Minus the earth mover's distance in code values: proportional to how far the colours are
+    /// off, so it keeps pointing at the optimum where eq. 5 is nearly flat.
+    EarthMover,
+}
+
+/// The outcome of one parameter set: the similarity of eq. 5 with the best air extinction per
+/// channel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Evaluation {
+    /// Mean of the channel scores (for [`Metric::Similarity`], the similarity of eq. 5).
+    pub similarity: f64,
+    /// Each channel's score at its best air extinction.
+    pub channel_similarity: [f64; 3],
+    /// The best air extinction per channel.
+    pub air_extinction: [f64; 3],
+}
+
+/// The photo's histograms and, per compared render pixel, the sky behind it: what the
+/// similarity of a render needs besides the cloud terms.
+#[derive(Clone, Debug)]
+pub struct Objective {
+    /// The photo's histogram per channel over its cloud pixels.
+    pub target: [ChannelHistogram; 3],
+    /// The sky radiance behind each compared render pixel, per channel.
+    pub sky: [Vec<f32>; 3],
+    /// Sun radiance I_l.
+    pub sun_color: [f64; 3],
+    /// Camera-to-cloud distance d_c.
+    pub air_distance: f64,
+    /// The per-channel air search.
+    pub air: AirSearch,
+    /// How a channel is scored.
+    pub metric: Metric,
+}
+
+impl Objective {
+    /// The similarity of the render with `albedo` and `ambient` on `terms`, each channel's air
+    /// extinction chosen to maximise that channel's similarity.
+    ///
+    /// The render is never recomputed for an air value: eq. 4 is applied to the cloud radiance
+    /// on the fly while binning.
+    pub fn evaluate(&self, terms: &CloudTerms, albedo: f64, ambient: f64) -> Evaluation {
+        let mut evaluation = Evaluation {
+            similarity: 0.0,
+            channel_similarity: [0.0; 3],
+            air_extinction: [0.0; 3],
+        };
+        for channel in 0..3 {
+            let (air, similarity) = self.search_channel(terms, albedo, ambient, channel);
+            evaluation.air_extinction[channel] = air;
+            evaluation.channel_similarity[channel] = similarity;
+        }
+        evaluation.similarity = evaluation.channel_similarity.iter().sum::<f64>() / 3.0;
+        evaluation
+    }
+
+    /// The similarity of one channel with all parameters given.
+    pub fn channel_similarity_at(
+        &self,
+        terms: &CloudTerms,
+        albedo: f64,
+        ambient: f64,
+        channel: usize,
+        air_extinction: f64,
+    ) -> f64 {
+        let mut counts = [0u32; 256];
+        self.channel_l1(terms, albedo, ambient, channel, air_extinction, &mut counts)
+    }
+
+    fn search_channel(
+        &self,
+        terms: &CloudTerms,
+        albedo: f64,
+        ambient: f64,
+        channel: usize,
+    ) -> (f64, f64) {
+        let mut counts = [0u32; 256];
+        let mut score =
+            |air: f64| self.channel_l1(terms, albedo, ambient, channel, air, &mut counts);
+        let mut best = (self.air.min, f64::NEG_INFINITY);
+        for air in self.air.grid() {
+            let s = score(air);
+            if s > best.1 {
+                best = (air, s);
+            }
+        }
+        if self.air.refine_iterations > 0 {
+            // Golden-section search on the bracket around the best scanned value.
+            let (mut lo, mut hi) = (
+                (best.0 - self.air.step).max(self.air.min),
+                (best.0 + self.air.step).min(self.air.max),
+            );
+            let ratio = 0.5 * (5f64.sqrt() - 1.0);
+            let mut x1 = hi - ratio * (hi - lo);
+            let mut x2 = lo + ratio * (hi - lo);
+            let (mut f1, mut f2) = (score(x1), score(x2));
+            for _ in 0..self.air.refine_iterations {
+                if f1 >= f2 {
+                    if f1 > best.1 {
+                        best = (x1, f1);
+                    }
+                    hi = x2;
+                    x2 = x1;
+                    f2 = f1;
+                    x1 = hi - ratio * (hi - lo);
+                    f1 = score(x1);
+                } else {
+                    if f2 > best.1 {
+                        best = (x2, f2);
+                    }
+                    lo = x1;
+                    x1 = x2;
+                    f1 = f2;
+                    x2 = lo + ratio * (hi - lo);
+                    f2 = score(x2);
+                }
+            }
+            for (x, f) in [(x1, f1), (x2, f2)] {
+                if f > best.1 {
+                    best = (x, f);
+                }
+            }
+        }
+        best
+    }
+
+    /// One channel's similarity `1 / (L1 + 1)` at one air extinction.
+    #[inline]
+    fn channel_l1(
+        &self,
+        terms: &CloudTerms,
+        albedo: f64,
+        ambient: f64,
+        channel: usize,
+        air_extinction: f64,
+        counts: &mut [u32; 256],
+    ) -> f64 {
+        counts.fill(0);
+        let sun = self.sun_color[channel] as f32;
+        let (albedo, ambient) = (albedo as f32, ambient as f32);
+        let air = (-air_extinction * self.air_distance).exp() as f32;
+        let sky = &self.sky[channel];
+        for (i, &sky) in sky.iter().enumerate() {
+            let cloud = sun * (albedo * terms.sun[i] + ambient * terms.ambient[i])
+                + sky * terms.transmittance[i];
+            let radiance = sky + (cloud - sky) * air;
+            counts[srgb_code(radiance) as usize] += 1;
+        }
+        let target = &self.target[channel];
+        // Both histograms are over the same 256 codes and the counts sum to the pixel count.
+        let total = self.sky[channel].len() as u32;
+        match self.metric {
+            Metric::Similarity => target.similarity_counts(counts, total),
+            Metric::EarthMover => target.emd_counts(counts, total).map(|d| -d),
+        }
+        .unwrap_or(f64::NEG_INFINITY)
+    }
+}

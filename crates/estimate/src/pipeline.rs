@@ -1,0 +1,531 @@
+//! The whole jobs behind `cloudfit estimate` and `cloudfit render`: files in, files out.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use cloudfit_atmosphere::Sky;
+use cloudfit_atmosphere::photo::{MaskConfig, cloud_mask, fill_sky};
+use cloudfit_histogram::{ChannelHistogram, srgb_code, srgb_decode};
+use cloudfit_integrator::{Image, Params, RenderConfig};
+use cloudfit_scene::{Photo, Scene, SkySpec};
+use glam::DVec3;
+use serde::Serialize;
+
+use crate::{
+    EstimateError, PrecomputeConfig, Progress, SearchConfig, SearchResult, Stage, plot, search,
+};
+
+/// Default longest side of the working image: larger photos are estimated at this size and the
+/// outputs rendered at full size.
+pub const DEFAULT_MAX_SIZE: usize = 800;
+
+/// What `cloudfit estimate` needs.
+#[derive(Clone, Debug)]
+pub struct EstimateJob {
+    /// The scene file.
+    pub scene: PathBuf,
+    /// The photo (PNG or JPEG).
+    pub photo: PathBuf,
+    /// A cloud mask (white = cloud) replacing the automatic one.
+    pub mask: Option<PathBuf>,
+    /// The folder to write into (created if missing).
+    pub out_dir: PathBuf,
+    /// The search.
+    pub search: SearchConfig,
+    /// The precomputation.
+    pub precompute: PrecomputeConfig,
+    /// Longest side of the working image.
+    pub max_size: usize,
+}
+
+/// Seconds spent in each phase.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Timings {
+    /// Reading the scene, volume, photo and mask.
+    pub load: f64,
+    /// Finding the cloud and the sky in the photo.
+    pub photo: f64,
+    /// The sun depth lattice.
+    pub sun_depth: f64,
+    /// The view samples.
+    pub view_samples: f64,
+    /// The genetic search.
+    pub ga: f64,
+    /// The refinement.
+    pub refine: f64,
+    /// The final full-quality render(s).
+    pub final_render: f64,
+    /// Writing the outputs.
+    pub write: f64,
+    /// Everything.
+    pub total: f64,
+}
+
+/// The report written as `report.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct EstimateReport {
+    /// cloudfit's version.
+    pub version: &'static str,
+    /// The estimated parameters.
+    pub params: Params,
+    /// The similarity of eq. 5 at the estimate, on the working image.
+    pub similarity: f64,
+    /// Per channel.
+    pub channel_similarity: [f64; 3],
+    /// The search's history.
+    pub history: Vec<crate::HistoryEntry>,
+    /// Generations run and why the genetic search stopped.
+    pub generations: usize,
+    /// Why it stopped.
+    pub stop_reason: String,
+    /// Parameter sets evaluated.
+    pub evaluations: usize,
+    /// Distinct extinctions whose cloud terms were computed.
+    pub distinct_extinctions: usize,
+    /// Seconds per phase.
+    pub timings: Timings,
+    /// The search settings, seed included.
+    pub settings: SearchConfig,
+    /// Photo size, working size.
+    pub photo_size: [usize; 2],
+    /// The size the search compared at.
+    pub working_size: [usize; 2],
+    /// Cloud pixels of the photo's mask and of the render, at the working size.
+    pub photo_cloud_pixels: usize,
+    /// Render pixels that see the cloud.
+    pub render_cloud_pixels: usize,
+    /// Stored view samples.
+    pub view_samples: usize,
+    /// `"given"` (from `--mask`) or `"automatic"`.
+    pub mask: &'static str,
+    /// `"scene"` or `"photo"`.
+    pub sky: &'static str,
+}
+
+fn scene_error(e: cloudfit_scene::SceneError) -> EstimateError {
+    EstimateError::Scene(e)
+}
+
+/// Linear radiance of a photo's codes.
+fn decode(codes: &[[u8; 3]]) -> Vec<[f32; 3]> {
+    codes.iter().map(|c| c.map(srgb_decode)).collect()
+}
+
+/// The photo's cloud mask and, when asked for, the sky behind it.
+type MaskAndSky = (Vec<bool>, Option<Vec<[f32; 3]>>);
+
+/// The photo's cloud mask (given or automatic) and the sky behind it, at the photo's size.
+fn photo_mask_and_sky(
+    photo: &Photo,
+    photo_path: &Path,
+    mask_path: Option<&Path>,
+    need_sky: bool,
+) -> Result<MaskAndSky, EstimateError> {
+    let (w, h) = (photo.width, photo.height);
+    let photo_error = |source| EstimateError::Photo {
+        path: photo_path.display().to_string(),
+        source,
+    };
+    let (cloud, fill_region) = match mask_path {
+        Some(path) => {
+            let mask = cloudfit_scene::load_mask(path, w, h).map_err(scene_error)?;
+            (mask.clone(), mask)
+        }
+        None => {
+            let mask =
+                cloud_mask(&photo.codes, w, h, &MaskConfig::default()).map_err(photo_error)?;
+            let fill = mask.fill_region();
+            (mask.cloud(), fill)
+        }
+    };
+    let sky = if need_sky {
+        Some(fill_sky(&decode(&photo.codes), w, h, &fill_region).map_err(photo_error)?)
+    } else {
+        None
+    };
+    Ok((cloud, sky))
+}
+
+/// Runs the estimation of `job`, writing into its folder: `params.json`, `render.png`,
+/// `render.exr`, `composite.png`, `convergence.png`, `report.json`, `mask.png` and `sky.png`.
+///
+/// # Errors
+/// An [`EstimateError`] naming the file and the problem; nothing is written before the inputs
+/// have been read and checked.
+pub fn run_estimate(
+    job: &EstimateJob,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<EstimateReport, EstimateError> {
+    let start = Instant::now();
+    let mut timings = Timings::default();
+    let scene = cloudfit_scene::load_scene(&job.scene).map_err(scene_error)?;
+    let photo = cloudfit_scene::load_photo(&job.photo).map_err(scene_error)?;
+    let (full_w, full_h) = scene
+        .resolve_size(Some(photo.size()))
+        .map_err(scene_error)?;
+    check_outputs(job, &scene)?;
+    let Some(sun_direction) = scene.sun.direction else {
+        return Err(EstimateError::Input(format!(
+            "{}: the sun has no direction; give \"direction\" or \"azimuth_deg\" and \"elevation_deg\"",
+            job.scene.display()
+        )));
+    };
+    timings.load = start.elapsed().as_secs_f64();
+
+    // The working image.
+    let t = Instant::now();
+    let sky_from_photo = matches!(scene.sky, SkySpec::Photo);
+    let (full_mask, full_sky) =
+        photo_mask_and_sky(&photo, &job.photo, job.mask.as_deref(), sky_from_photo)?;
+    let work_photo = photo.resized(job.max_size.max(16));
+    let (w, h) = (work_photo.width, work_photo.height);
+    let work_mask = cloudfit_scene::resize_mask(&full_mask, full_w, full_h, w, h);
+    let photo_cloud_pixels = work_mask.iter().filter(|&&m| m).count();
+    if photo_cloud_pixels == 0 {
+        return Err(EstimateError::Input(format!(
+            "{}: the cloud mask is empty at the working size {w}x{h}",
+            job.mask.as_deref().unwrap_or(&job.photo).display()
+        )));
+    }
+    let work_sky = match &full_sky {
+        Some(sky) => Sky::Image {
+            width: w,
+            height: h,
+            radiance: resize_linear(sky, full_w, full_h, w, h),
+        },
+        None => scene.sky.to_sky().unwrap_or(Sky::Constant([0.0; 3])),
+    };
+    timings.photo = t.elapsed().as_secs_f64();
+
+    // Precompute once.
+    let t = Instant::now();
+    let stage = Stage::new(&scene, w, h, work_sky, &job.precompute)?;
+    let sun_depth = stage.sun_depth(sun_direction, &job.precompute.sun)?;
+    timings.sun_depth = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let samples = stage.view_samples(&sun_depth, &job.precompute.view)?;
+    timings.view_samples = t.elapsed().as_secs_f64();
+
+    // The photo's histograms over its cloud pixels.
+    let target = target_histograms(&work_photo.codes, &work_mask)?;
+    let sky_image = stage.sky_image();
+    let sky_per_cloud: Vec<[f32; 3]> = samples
+        .cloud_pixels()
+        .iter()
+        .map(|&p| sky_image[p as usize])
+        .collect();
+    let result: SearchResult = search(
+        &samples,
+        &sky_per_cloud,
+        target,
+        stage.sun_color,
+        stage.air_distance,
+        &job.search,
+        progress,
+    )?;
+    timings.ga = result.ga_seconds;
+    timings.refine = result.refine_seconds;
+
+    // Final render at the photo's full size.
+    let t = Instant::now();
+    let full_stage = Stage::new(
+        &scene,
+        full_w,
+        full_h,
+        match full_sky {
+            Some(radiance) => Sky::Image {
+                width: full_w,
+                height: full_h,
+                radiance,
+            },
+            None => scene.sky.to_sky().unwrap_or(Sky::Constant([0.0; 3])),
+        },
+        &job.precompute,
+    )?;
+    let image = full_stage.render(&sun_depth, &result.params, &RenderConfig::default())?;
+    timings.final_render = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let report = EstimateReport {
+        version: env!("CARGO_PKG_VERSION"),
+        params: result.params,
+        similarity: result.similarity,
+        channel_similarity: result.channel_similarity,
+        history: result.history.clone(),
+        generations: result.generations,
+        stop_reason: result.stop_reason.clone(),
+        evaluations: result.evaluations,
+        distinct_extinctions: result.distinct_extinctions,
+        timings: Timings::default(),
+        settings: job.search.clone(),
+        photo_size: [full_w, full_h],
+        working_size: [w, h],
+        photo_cloud_pixels,
+        render_cloud_pixels: samples.cloud_pixel_count(),
+        view_samples: samples.sample_count(),
+        mask: if job.mask.is_some() {
+            "given"
+        } else {
+            "automatic"
+        },
+        sky: if sky_from_photo { "photo" } else { "scene" },
+    };
+    write_outputs(
+        job,
+        &photo,
+        &full_mask,
+        &full_stage,
+        &image,
+        &result,
+        &report,
+    )?;
+    timings.write = t.elapsed().as_secs_f64();
+    timings.total = start.elapsed().as_secs_f64();
+    let report = EstimateReport { timings, ..report };
+    cloudfit_scene::write_json(&job.out_dir.join("report.json"), &report).map_err(scene_error)?;
+    Ok(report)
+}
+
+/// Refuses an output folder whose files would overwrite an input.
+fn check_outputs(job: &EstimateJob, scene: &Scene) -> Result<(), EstimateError> {
+    let inputs: Vec<&Path> = [
+        Some(job.scene.as_path()),
+        Some(job.photo.as_path()),
+        job.mask.as_deref(),
+        Some(scene.volume_path.as_path()),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    for name in OUTPUT_NAMES {
+        cloudfit_scene::check_output_not_input(&job.out_dir.join(name), &inputs)
+            .map_err(scene_error)?;
+    }
+    Ok(())
+}
+
+const OUTPUT_NAMES: [&str; 8] = [
+    "params.json",
+    "render.png",
+    "render.exr",
+    "composite.png",
+    "convergence.png",
+    "report.json",
+    "mask.png",
+    "sky.png",
+];
+
+#[allow(clippy::too_many_arguments)]
+fn write_outputs(
+    job: &EstimateJob,
+    photo: &Photo,
+    photo_mask: &[bool],
+    stage: &Stage,
+    image: &Image,
+    result: &SearchResult,
+    _report: &EstimateReport,
+) -> Result<(), EstimateError> {
+    let dir = &job.out_dir;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| EstimateError::Setup(format!("{}: cannot create: {e}", dir.display())))?;
+    let (w, h) = (image.width, image.height);
+    cloudfit_scene::write_params(&dir.join("params.json"), &result.params, None)
+        .map_err(scene_error)?;
+    cloudfit_scene::write_png_linear(&dir.join("render.png"), w, h, &image.pixels)
+        .map_err(scene_error)?;
+    cloudfit_scene::write_exr(&dir.join("render.exr"), w, h, &image.pixels).map_err(scene_error)?;
+    // The render over the photo: the cloud's pixels from the render, the rest from the photo.
+    let composite: Vec<[u8; 3]> = image
+        .pixels
+        .iter()
+        .zip(&image.cloud)
+        .zip(&photo.codes)
+        .map(|((p, &cloud), code)| if cloud { p.map(srgb_code) } else { *code })
+        .collect();
+    cloudfit_scene::write_png_codes(&dir.join("composite.png"), w, h, &composite)
+        .map_err(scene_error)?;
+    cloudfit_scene::write_mask_png(&dir.join("mask.png"), w, h, photo_mask).map_err(scene_error)?;
+    cloudfit_scene::write_png_linear(&dir.join("sky.png"), w, h, &stage.sky_image())
+        .map_err(scene_error)?;
+    let best: Vec<(f64, f64)> = result.history.iter().map(|e| (e.seconds, e.best)).collect();
+    let mean: Vec<(f64, f64)> = result
+        .history
+        .iter()
+        .filter(|e| e.phase == "ga")
+        .map(|e| (e.seconds, e.mean))
+        .collect();
+    let (pw, ph) = (800, 500);
+    let pixels = plot::render_plot(&plot::PlotSpec {
+        title: "Similarity to the photo",
+        x_label: "time (s)",
+        y_label: "similarity",
+        series: &[
+            plot::PlotSeries {
+                label: "best",
+                points: &best,
+                color: [200, 40, 40],
+            },
+            plot::PlotSeries {
+                label: "population mean",
+                points: &mean,
+                color: [40, 90, 200],
+            },
+        ],
+        width: pw,
+        height: ph,
+    });
+    cloudfit_scene::write_png_codes(&dir.join("convergence.png"), pw, ph, &pixels)
+        .map_err(scene_error)?;
+    Ok(())
+}
+
+/// The photo's histogram per channel over the mask's pixels.
+fn target_histograms(
+    codes: &[[u8; 3]],
+    mask: &[bool],
+) -> Result<[ChannelHistogram; 3], EstimateError> {
+    let channel = |c: usize| {
+        ChannelHistogram::from_codes(
+            codes
+                .iter()
+                .zip(mask)
+                .filter(|(_, m)| **m)
+                .map(|(code, _)| code[c]),
+            256,
+        )
+        .map_err(|e| EstimateError::Input(format!("photo histogram: {e}")))
+    };
+    Ok([channel(0)?, channel(1)?, channel(2)?])
+}
+
+/// Area-average downscale of a linear image.
+fn resize_linear(
+    pixels: &[[f32; 3]],
+    width: usize,
+    height: usize,
+    new_width: usize,
+    new_height: usize,
+) -> Vec<[f32; 3]> {
+    if (width, height) == (new_width, new_height) {
+        return pixels.to_vec();
+    }
+    let mut out = vec![[0.0f32; 3]; new_width * new_height];
+    for (ny, row) in out.chunks_mut(new_width).enumerate() {
+        let y0 = ny * height / new_height;
+        let y1 = ((ny + 1) * height / new_height).max(y0 + 1).min(height);
+        for (nx, value) in row.iter_mut().enumerate() {
+            let x0 = nx * width / new_width;
+            let x1 = ((nx + 1) * width / new_width).max(x0 + 1).min(width);
+            let mut sum = [0.0f64; 3];
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    for c in 0..3 {
+                        sum[c] += f64::from(pixels[y * width + x][c]);
+                    }
+                }
+            }
+            let n = ((y1 - y0) * (x1 - x0)) as f64;
+            *value = sum.map(|s| (s / n) as f32);
+        }
+    }
+    out
+}
+
+/// What `cloudfit render` needs.
+#[derive(Clone, Debug)]
+pub struct RenderJob {
+    /// The scene file.
+    pub scene: PathBuf,
+    /// The parameters file.
+    pub params: PathBuf,
+    /// The output image: `.exr` (linear float) or `.png` (sRGB 8-bit).
+    pub out: PathBuf,
+    /// A photo whose sky to use when the scene's sky is `"photo"` (its size is the image size).
+    pub photo: Option<PathBuf>,
+    /// A cloud mask for that photo.
+    pub mask: Option<PathBuf>,
+    /// Renderer settings.
+    pub render: RenderConfig,
+}
+
+/// Renders `job.scene` with `job.params` into `job.out`; returns the image's size and the
+/// number of cloud pixels.
+///
+/// # Errors
+/// An [`EstimateError`] naming the file and the problem.
+pub fn run_render(job: &RenderJob) -> Result<(usize, usize, usize), EstimateError> {
+    let scene = cloudfit_scene::load_scene(&job.scene).map_err(scene_error)?;
+    let (params, sun_override) = cloudfit_scene::load_params(&job.params).map_err(scene_error)?;
+    let extension = job
+        .out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    if !matches!(extension.as_deref(), Some("exr" | "png")) {
+        return Err(EstimateError::Input(format!(
+            "{}: the output must end in .exr or .png",
+            job.out.display()
+        )));
+    }
+    let mut inputs = vec![
+        job.scene.as_path(),
+        job.params.as_path(),
+        scene.volume_path.as_path(),
+    ];
+    inputs.extend(job.photo.as_deref());
+    inputs.extend(job.mask.as_deref());
+    cloudfit_scene::check_output_not_input(&job.out, &inputs).map_err(scene_error)?;
+    let sun_direction: DVec3 = sun_override.or(scene.sun.direction).ok_or_else(|| {
+        EstimateError::Input(format!(
+            "{}: the sun has no direction, and {} gives no \"sun_direction\"",
+            job.scene.display(),
+            job.params.display()
+        ))
+    })?;
+    let (width, height, sky) = match (&scene.sky, &job.photo) {
+        (SkySpec::Photo, None) => {
+            return Err(EstimateError::Input(format!(
+                "{}: the sky is \"photo\": give the photo with --photo",
+                job.scene.display()
+            )));
+        }
+        (spec, Some(photo_path)) => {
+            let photo = cloudfit_scene::load_photo(photo_path).map_err(scene_error)?;
+            let (w, h) = scene
+                .resolve_size(Some(photo.size()))
+                .map_err(scene_error)?;
+            match spec.to_sky() {
+                Some(sky) => (w, h, sky),
+                None => {
+                    let (_, sky) =
+                        photo_mask_and_sky(&photo, photo_path, job.mask.as_deref(), true)?;
+                    let radiance = sky.unwrap_or_default();
+                    (
+                        w,
+                        h,
+                        Sky::Image {
+                            width: w,
+                            height: h,
+                            radiance,
+                        },
+                    )
+                }
+            }
+        }
+        (spec, None) => {
+            let (w, h) = scene.resolve_size(None).map_err(scene_error)?;
+            (w, h, spec.to_sky().unwrap_or(Sky::Constant([0.0; 3])))
+        }
+    };
+    let precompute = PrecomputeConfig::default();
+    let stage = Stage::new(&scene, width, height, sky, &precompute)?;
+    let sun_depth = stage.sun_depth(sun_direction, &precompute.sun)?;
+    let image = stage.render(&sun_depth, &params, &job.render)?;
+    if extension.as_deref() == Some("exr") {
+        cloudfit_scene::write_exr(&job.out, width, height, &image.pixels).map_err(scene_error)?;
+    } else {
+        cloudfit_scene::write_png_linear(&job.out, width, height, &image.pixels)
+            .map_err(scene_error)?;
+    }
+    Ok((width, height, image.cloud.iter().filter(|&&c| c).count()))
+}

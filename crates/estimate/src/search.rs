@@ -1,0 +1,564 @@
+//! The estimation of paper section 5: a genetic search over extinction, albedo and ambient, the
+//! air search per channel for every individual, and a local refinement below the genes' grid.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::Instant;
+
+use cloudfit_histogram::ChannelHistogram;
+use cloudfit_integrator::{CloudTerms, Evaluator, EvaluatorConfig, Params};
+use cloudfit_lightpath::ViewSamples;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::{AirSearch, EstimateError, Evaluation, Metric, Objective};
+
+/// A closed interval a parameter is searched in.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Range {
+    /// Smallest value.
+    pub min: f64,
+    /// Largest value.
+    pub max: f64,
+}
+
+impl Range {
+    /// The interval `[min, max]`.
+    pub const fn new(min: f64, max: f64) -> Self {
+        Self { min, max }
+    }
+
+    fn clamp(&self, v: f64) -> f64 {
+        v.clamp(self.min, self.max)
+    }
+
+    fn width(&self) -> f64 {
+        self.max - self.min
+    }
+}
+
+/// Settings of the estimation.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SearchConfig {
+    /// Range of the extinction kappa (the paper: 0..1).
+    pub extinction: Range,
+    /// Range of the albedo beta (the paper: 0..1).
+    pub albedo: Range,
+    /// Range of the ambient term I_m (the paper: 0..1).
+    pub ambient: Range,
+    /// Bits per parameter in the genome (the paper: 8).
+    pub bits: u32,
+    /// Individuals per generation.
+    pub population: usize,
+    /// Most generations.
+    pub generations: usize,
+    /// Stop when the best individual has not improved for this many generations.
+    pub stall_generations: usize,
+    /// Stop when the best similarity reaches this.
+    pub target_similarity: f64,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// The air search for the individuals of the genetic search.
+    pub air: AirSearch,
+    /// At most this many cloud pixels (a stratified subset) are compared during the genetic
+    /// search; 0 compares all.
+    pub ga_pixels: usize,
+    /// Refine below the genes' grid after the genetic search.
+    pub refine: bool,
+    /// At most this many cloud pixels (a stratified subset) are compared in the refinement; 0
+    /// compares all.
+    pub refine_pixels: usize,
+    /// Largest number of objective evaluations of the refinement.
+    pub refine_evaluations: usize,
+    /// Plain binary genes as in the paper (otherwise Gray coding, whose neighbouring values are
+    /// one bit flip apart).
+    pub paper_coding: bool,
+    /// The evaluator's shortcuts.
+    #[serde(skip)]
+    pub evaluator: EvaluatorConfig,
+}
+
+impl SearchConfig {
+    /// The paper's algorithm exactly: 8-bit genes over 0..1, air 0..2 in steps of 0.1, all
+    /// pixels, no refinement.
+    pub fn paper(seed: u64) -> Self {
+        Self {
+            air: AirSearch::PAPER,
+            ga_pixels: 0,
+            refine: false,
+            paper_coding: true,
+            ..Self::default_with_seed(seed)
+        }
+    }
+
+    /// The default: the paper's genetic search on a pixel subset, then a refinement of all six
+    /// parameters below the grid.
+    pub fn default_with_seed(seed: u64) -> Self {
+        Self {
+            extinction: Range::new(0.0, 1.0),
+            albedo: Range::new(0.0, 1.0),
+            ambient: Range::new(0.0, 1.0),
+            bits: 8,
+            population: 40,
+            generations: 40,
+            stall_generations: 12,
+            target_similarity: 0.9999,
+            seed,
+            air: AirSearch {
+                refine_iterations: 8,
+                ..AirSearch::PAPER
+            },
+            ga_pixels: 12_000,
+            refine: true,
+            refine_pixels: 60_000,
+            refine_evaluations: 300,
+            paper_coding: false,
+            evaluator: EvaluatorConfig::default(),
+        }
+    }
+}
+
+/// One line of the search's history.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct HistoryEntry {
+    /// Seconds since the search began.
+    pub seconds: f64,
+    /// Generation number; refinement steps continue the count.
+    pub generation: usize,
+    /// Best similarity so far.
+    pub best: f64,
+    /// Mean similarity of the generation (the best, for refinement steps).
+    pub mean: f64,
+    /// `"ga"` or `"refine"`.
+    pub phase: &'static str,
+}
+
+/// What the search found.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SearchResult {
+    /// The best parameters.
+    pub params: Params,
+    /// Their similarity over all compared pixels.
+    pub similarity: f64,
+    /// Each channel's similarity.
+    pub channel_similarity: [f64; 3],
+    /// The history, one entry a generation or refinement step.
+    pub history: Vec<HistoryEntry>,
+    /// Generations run.
+    pub generations: usize,
+    /// Why the genetic search stopped.
+    pub stop_reason: String,
+    /// Parameter sets evaluated.
+    pub evaluations: usize,
+    /// Distinct extinctions whose cloud terms were computed.
+    pub distinct_extinctions: usize,
+    /// Seconds in the genetic search.
+    pub ga_seconds: f64,
+    /// Seconds in the refinement.
+    pub refine_seconds: f64,
+}
+
+/// Where the search is, for progress display.
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    /// `"ga"` or `"refine"`.
+    pub phase: &'static str,
+    /// Step within the phase.
+    pub step: usize,
+    /// Most steps of the phase.
+    pub total: usize,
+    /// Best similarity so far.
+    pub best: f64,
+}
+
+/// The cloud terms of every extinction evaluated so far, shared by the individuals.
+struct TermCache<'a> {
+    evaluator: Evaluator<'a>,
+    terms: HashMap<u64, Arc<CloudTerms>>,
+}
+
+impl<'a> TermCache<'a> {
+    fn new(evaluator: Evaluator<'a>) -> Self {
+        Self {
+            evaluator,
+            terms: HashMap::new(),
+        }
+    }
+
+    fn get(&mut self, extinction: f64) -> Arc<CloudTerms> {
+        let evaluator = &self.evaluator;
+        self.terms
+            .entry(extinction.to_bits())
+            .or_insert_with(|| Arc::new(evaluator.terms(extinction)))
+            .clone()
+    }
+}
+
+/// The objective over `pixels` (indices into the samples' cloud pixels).
+fn objective_for(
+    base: &Objective,
+    sky_per_cloud_pixel: &[[f32; 3]],
+    pixels: Option<&[u32]>,
+    air: AirSearch,
+    metric: Metric,
+) -> Objective {
+    let pick = |c: usize| -> Vec<f32> {
+        match pixels {
+            Some(p) => p
+                .iter()
+                .map(|&i| sky_per_cloud_pixel[i as usize][c])
+                .collect(),
+            None => sky_per_cloud_pixel.iter().map(|s| s[c]).collect(),
+        }
+    };
+    Objective {
+        target: base.target.clone(),
+        sky: [pick(0), pick(1), pick(2)],
+        sun_color: base.sun_color,
+        air_distance: base.air_distance,
+        air,
+        metric,
+    }
+}
+
+/// A stratified subset of at most `max` of `n` cloud pixels: every k-th, so that the subset
+/// covers the image evenly (`None` when all are kept).
+fn stratified_subset(n: usize, max: usize) -> Option<Vec<u32>> {
+    if max == 0 || n <= max {
+        return None;
+    }
+    Some(
+        (0..max)
+            .map(|i| ((i as u128 * n as u128) / max as u128) as u32)
+            .collect(),
+    )
+}
+
+/// Runs the estimation on precomputed view samples against the photo's histograms.
+///
+/// `sky_per_cloud_pixel` is the sky behind each cloud pixel of `samples`, in their order.
+///
+/// # Errors
+/// [`EstimateError::Search`] for an unusable configuration, [`EstimateError::Input`] when no
+/// pixel of the render sees the cloud.
+pub fn search(
+    samples: &ViewSamples,
+    sky_per_cloud_pixel: &[[f32; 3]],
+    target: [ChannelHistogram; 3],
+    sun_color: [f64; 3],
+    air_distance: f64,
+    config: &SearchConfig,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<SearchResult, EstimateError> {
+    let n_cloud = samples.cloud_pixel_count();
+    if n_cloud == 0 {
+        return Err(EstimateError::Input(
+            "no pixel of the camera sees the cloud: check the camera and the volume's placement"
+                .into(),
+        ));
+    }
+    let start = Instant::now();
+    let base = Objective {
+        target,
+        sky: [Vec::new(), Vec::new(), Vec::new()],
+        sun_color,
+        air_distance,
+        air: config.air,
+        metric: Metric::Similarity,
+    };
+    let subset = stratified_subset(n_cloud, config.ga_pixels);
+    let ga_objective = objective_for(
+        &base,
+        sky_per_cloud_pixel,
+        subset.as_deref(),
+        config.air,
+        Metric::Similarity,
+    );
+    let ga_evaluator = match &subset {
+        Some(s) => Evaluator::with_subset(samples, s.clone(), config.evaluator),
+        None => Evaluator::new(samples, config.evaluator),
+    };
+    let mut ga_cache = TermCache::new(ga_evaluator);
+    let mut history = Vec::new();
+    let mut evaluations = 0usize;
+
+    let ga_config = crate::ga_bridge::GaSettings {
+        ranges: [config.extinction, config.albedo, config.ambient],
+        bits: config.bits,
+        population: config.population,
+        generations: config.generations,
+        stall_generations: config.stall_generations,
+        target_fitness: config.target_similarity,
+        seed: config.seed,
+        gray: !config.paper_coding,
+    };
+    let mut best_seen: Option<([f64; 3], Evaluation)> = None;
+    let ga = crate::ga_bridge::run(
+        &ga_config,
+        &mut |batch: &[[f64; 3]]| {
+            // Cloud terms once per distinct extinction, then the individuals in parallel.
+            let terms: Vec<Arc<CloudTerms>> = batch.iter().map(|g| ga_cache.get(g[0])).collect();
+            let results: Vec<Evaluation> = batch
+                .par_iter()
+                .zip(terms.par_iter())
+                .map(|(genes, terms)| ga_objective.evaluate(terms, genes[1], genes[2]))
+                .collect();
+            evaluations += batch.len();
+            for (genes, evaluation) in batch.iter().zip(&results) {
+                if best_seen
+                    .as_ref()
+                    .is_none_or(|(_, b)| evaluation.similarity > b.similarity)
+                {
+                    best_seen = Some((*genes, *evaluation));
+                }
+            }
+            results.iter().map(|e| e.similarity).collect()
+        },
+        &mut |generation, best, mean| {
+            history.push(HistoryEntry {
+                seconds: start.elapsed().as_secs_f64(),
+                generation,
+                best,
+                mean,
+                phase: "ga",
+            });
+            progress(&Progress {
+                phase: "ga",
+                step: generation + 1,
+                total: config.generations,
+                best,
+            });
+        },
+    )?;
+    let ga_seconds = start.elapsed().as_secs_f64();
+    let distinct_ga = ga_cache.terms.len();
+    drop(ga_cache);
+    let Some((mut genes, _)) = best_seen else {
+        return Err(EstimateError::Search(
+            "the genetic search evaluated nothing".into(),
+        ));
+    };
+
+    // Evaluate the GA's best on every pixel (with the refinement's air search when refining).
+    let paper_objective = objective_for(
+        &base,
+        sky_per_cloud_pixel,
+        None,
+        config.air,
+        Metric::Similarity,
+    );
+    let mut full_cache = TermCache::new(Evaluator::new(samples, config.evaluator));
+    let evaluate_full = |g: [f64; 3], cache: &mut TermCache<'_>| -> Evaluation {
+        let terms = cache.get(g[0]);
+        paper_objective.evaluate(&terms, g[1], g[2])
+    };
+    let mut best = evaluate_full(genes, &mut full_cache);
+    evaluations += 1;
+    let generation_count = ga.generations;
+
+    if config.refine {
+        let refined = refine(
+            samples,
+            sky_per_cloud_pixel,
+            &base.target,
+            sun_color,
+            air_distance,
+            config,
+            genes,
+            &mut |step, distance| {
+                history.push(HistoryEntry {
+                    seconds: start.elapsed().as_secs_f64(),
+                    generation: generation_count + step,
+                    best: best.similarity,
+                    mean: best.similarity,
+                    phase: "refine",
+                });
+                progress(&Progress {
+                    phase: "refine",
+                    step,
+                    total: config.refine_evaluations,
+                    best: -distance,
+                });
+            },
+        );
+        evaluations += refined.evaluations;
+        genes = refined.genes;
+        // Report eq. 5 at the refined parameters, with the refined air extinctions.
+        let terms = full_cache.get(genes[0]);
+        let mut channel_similarity = [0.0; 3];
+        for (c, s) in channel_similarity.iter_mut().enumerate() {
+            *s = paper_objective.channel_similarity_at(
+                &terms,
+                genes[1],
+                genes[2],
+                c,
+                refined.air_extinction[c],
+            );
+        }
+        best = Evaluation {
+            similarity: channel_similarity.iter().sum::<f64>() / 3.0,
+            channel_similarity,
+            air_extinction: refined.air_extinction,
+        };
+        if let Some(last) = history.last_mut() {
+            last.best = best.similarity;
+            last.mean = best.similarity;
+        }
+    }
+    let total_seconds = start.elapsed().as_secs_f64();
+    Ok(SearchResult {
+        params: Params {
+            extinction: genes[0],
+            albedo: genes[1],
+            ambient: genes[2],
+            air_extinction: best.air_extinction,
+        },
+        similarity: best.similarity,
+        channel_similarity: best.channel_similarity,
+        history,
+        generations: generation_count,
+        stop_reason: ga.stop_reason,
+        evaluations,
+        distinct_extinctions: distinct_ga + full_cache.terms.len(),
+        ga_seconds,
+        refine_seconds: total_seconds - ga_seconds,
+    })
+}
+
+/// What the refinement found.
+struct Refined {
+    genes: [f64; 3],
+    air_extinction: [f64; 3],
+    evaluations: usize,
+}
+
+/// Nelder-Mead over (extinction, albedo, ambient), in coordinates scaled by each range, on the
+/// smooth transport distance, each channel's air extinction optimised inside every evaluation.
+#[allow(clippy::too_many_arguments)]
+fn refine(
+    samples: &ViewSamples,
+    sky_per_cloud_pixel: &[[f32; 3]],
+    target: &[ChannelHistogram; 3],
+    sun_color: [f64; 3],
+    air_distance: f64,
+    config: &SearchConfig,
+    start: [f64; 3],
+    on_step: &mut dyn FnMut(usize, f64),
+) -> Refined {
+    let subset = stratified_subset(samples.cloud_pixel_count(), config.refine_pixels);
+    let pick = |c: usize| -> Vec<f32> {
+        match &subset {
+            Some(p) => p
+                .iter()
+                .map(|&i| sky_per_cloud_pixel[i as usize][c])
+                .collect(),
+            None => sky_per_cloud_pixel.iter().map(|s| s[c]).collect(),
+        }
+    };
+    let objective = crate::transport::TransportObjective::new(
+        target,
+        [pick(0), pick(1), pick(2)],
+        sun_color,
+        air_distance,
+        config.air.max,
+    );
+    let evaluator = match &subset {
+        Some(s) => Evaluator::with_subset(samples, s.clone(), config.evaluator),
+        None => Evaluator::new(samples, config.evaluator),
+    };
+    let ranges = [config.extinction, config.albedo, config.ambient];
+    let to_params = |x: &[f64; 3]| -> [f64; 3] {
+        [0, 1, 2].map(|a| ranges[a].clamp(ranges[a].min + x[a] * ranges[a].width()))
+    };
+    let evaluations = std::cell::Cell::new(0usize);
+    let mut cache: HashMap<[u64; 3], (f64, [f64; 3])> = HashMap::new();
+    let mut f = |x: &[f64; 3]| -> (f64, [f64; 3]) {
+        let p = to_params(x);
+        let key = p.map(f64::to_bits);
+        if let Some(&hit) = cache.get(&key) {
+            return hit;
+        }
+        evaluations.set(evaluations.get() + 1);
+        let terms = evaluator.terms(p[0]);
+        let result = objective.evaluate(&terms, p[1], p[2]);
+        cache.insert(key, result);
+        result
+    };
+    let scale = |a: usize, v: f64| (v - ranges[a].min) / ranges[a].width().max(1e-300);
+    let x0 = [scale(0, start[0]), scale(1, start[1]), scale(2, start[2])];
+    // Initial simplex: a few grid steps along each axis (fixed ranges stay put).
+    let step = 6.0 / ((1u64 << config.bits) - 1) as f64;
+    let mut simplex: Vec<([f64; 3], f64)> = Vec::with_capacity(4);
+    simplex.push((x0, f(&x0).0));
+    for axis in 0..3 {
+        let mut x = x0;
+        if ranges[axis].width() > 0.0 {
+            x[axis] = if x[axis] + step <= 1.0 {
+                x[axis] + step
+            } else {
+                x[axis] - step
+            };
+        }
+        simplex.push((x, f(&x).0));
+    }
+    let clamp01 = |x: [f64; 3]| x.map(|v| v.clamp(0.0, 1.0));
+    let mut iteration = 0usize;
+    while evaluations.get() < config.refine_evaluations {
+        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let diameter = simplex[1..]
+            .iter()
+            .map(|(x, _)| {
+                (0..3)
+                    .map(|a| (x[a] - simplex[0].0[a]).abs())
+                    .fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max);
+        if diameter < 1e-7 {
+            break;
+        }
+        iteration += 1;
+        on_step(iteration, simplex[0].1);
+        let centroid = [0, 1, 2].map(|a| simplex[..3].iter().map(|(x, _)| x[a]).sum::<f64>() / 3.0);
+        let worst = simplex[3];
+        let along =
+            |t: f64| clamp01([0, 1, 2].map(|a| centroid[a] + t * (worst.0[a] - centroid[a])));
+        let reflected = along(-1.0);
+        let fr = f(&reflected).0;
+        if fr < simplex[0].1 {
+            let expanded = along(-2.0);
+            let fe = f(&expanded).0;
+            simplex[3] = if fe < fr {
+                (expanded, fe)
+            } else {
+                (reflected, fr)
+            };
+        } else if fr < simplex[2].1 {
+            simplex[3] = (reflected, fr);
+        } else {
+            let contracted = if fr < worst.1 {
+                along(-0.5)
+            } else {
+                along(0.5)
+            };
+            let fc = f(&contracted).0;
+            if fc < worst.1.min(fr) {
+                simplex[3] = (contracted, fc);
+            } else {
+                // Shrink toward the best vertex.
+                let best = simplex[0].0;
+                for vertex in simplex.iter_mut().skip(1) {
+                    let x = [0, 1, 2].map(|a| best[a] + 0.5 * (vertex.0[a] - best[a]));
+                    *vertex = (x, f(&x).0);
+                }
+            }
+        }
+    }
+    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let best = simplex[0].0;
+    let (_, air_extinction) = f(&best);
+    Refined {
+        genes: to_params(&best),
+        air_extinction,
+        evaluations: evaluations.get(),
+    }
+}

@@ -1,1 +1,0 @@
-//! vdb (to be written).
