@@ -58,7 +58,7 @@ fn main() -> anyhow::Result<()> {
 /// grids), a sun direction, a sky model and a sun colour of its own; seed 0 is the paper-scale
 /// case.
 fn case_spec(seed: u64, paper_scale: bool) -> SynthSpec {
-    let mut rng = ChaCha8Rng::seed_from_u64(0xC10D_F17 ^ seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(0x0C10_DF17 ^ seed);
     let mut draw = |lo: f64, hi: f64| lo + (hi - lo) * rng.random::<f64>();
     let truth = Params {
         extinction: draw(0.25, 0.75),
@@ -74,7 +74,7 @@ fn case_spec(seed: u64, paper_scale: bool) -> SynthSpec {
         -elevation.cos() * azimuth.cos(),
     );
     let sun_color = [1.0, draw(0.85, 1.0), draw(0.7, 1.0)];
-    let sky = if seed % 2 == 0 {
+    let sky = if seed.is_multiple_of(2) {
         SkySpec::Constant([draw(0.2, 0.4), draw(0.4, 0.6), draw(0.75, 0.95)])
     } else {
         SkySpec::Gradient {
