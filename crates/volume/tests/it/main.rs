@@ -6,6 +6,7 @@ mod io;
 mod npy;
 mod occupancy;
 mod procedural;
+mod vdb;
 mod vol;
 
 use std::path::{Path, PathBuf};
