@@ -4,7 +4,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use crate::{DensityGrid, VolumeError, npy, vol};
+use crate::{DensityGrid, VolumeError, npy, vdb, vol};
 
 /// The extensions [`read_volume`] understands, as its errors list them.
 const READ_EXTENSIONS: &str = ".npy, .vol, .vdb";
@@ -13,7 +13,8 @@ const READ_EXTENSIONS: &str = ".npy, .vol, .vdb";
 const WRITE_EXTENSIONS: &str = ".npy, .vol";
 
 /// Reads a volume, choosing the format by the extension, case-insensitively: `.npy` (NumPy, see
-/// [`npy::read_npy`]), `.vol` (Mitsuba, see [`vol::read_vol`]) or `.vdb` (OpenVDB).
+/// [`npy::read_npy`]), `.vol` (Mitsuba, see [`vol::read_vol`]) or `.vdb` (OpenVDB, see
+/// [`vdb::read_vdb`]).
 ///
 /// `grid_name` selects a grid in a file holding several (OpenVDB); other formats ignore it.
 ///
@@ -24,7 +25,7 @@ pub fn read_volume(path: &Path, grid_name: Option<&str>) -> Result<DensityGrid, 
     match extension(path).as_deref() {
         Some("npy") => npy::read_npy(path),
         Some("vol") => vol::read_vol(path),
-        Some("vdb") => read_vdb(path, grid_name),
+        Some("vdb") => vdb::read_vdb(path, grid_name),
         other => Err(unsupported_extension(path, other, READ_EXTENSIONS)),
     }
 }
@@ -42,16 +43,6 @@ pub fn write_volume(path: &Path, grid: &DensityGrid) -> Result<(), VolumeError> 
         Some("vol") => vol::write_vol(path, grid),
         other => Err(unsupported_extension(path, other, WRITE_EXTENSIONS)),
     }
-}
-
-/// The OpenVDB arm of [`read_volume`]. The reader lives in `crate::vdb`, written separately;
-/// until it provides `read_vdb(path, grid_name)` this answers with a clear error.
-fn read_vdb(path: &Path, grid_name: Option<&str>) -> Result<DensityGrid, VolumeError> {
-    let _ = grid_name;
-    Err(VolumeError::Format {
-        path: path.to_path_buf(),
-        message: "OpenVDB support is not built yet".into(),
-    })
 }
 
 /// The lowercased extension of `path`, if it has one.

@@ -60,12 +60,24 @@ fn unknown_or_missing_extensions_name_the_supported_ones() {
 
 #[test]
 fn vdb_paths_go_to_the_vdb_reader() {
-    let error = read_volume(
-        Path::new("/nonexistent/cloudfit/cloud.VDB"),
-        Some("density"),
-    )
-    .unwrap_err();
+    // The VDB reader's own error (it could not open the file), not an unknown extension.
+    let path = Path::new("/nonexistent/cloudfit/cloud.VDB");
+    let error = read_volume(path, Some("density")).unwrap_err();
+    assert!(matches!(error, VolumeError::Io { .. }), "{error:?}");
     assert_mentions(&error, &["/nonexistent/cloudfit/cloud.VDB"]);
+
+    let shared = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared"));
+    let file = shared.join("data/volumes/wdas_cloud_sixteenth.vdb");
+    if !shared.exists() {
+        eprintln!(
+            "note: {} is absent; skipping the shared OpenVDB file",
+            shared.display()
+        );
+        return;
+    }
+    let grid = read_volume(&file, None).unwrap();
+    assert_eq!(grid, cloudfit_volume::vdb::read_vdb(&file, None).unwrap());
+    assert!(grid.stats().max > 0.0);
 }
 
 #[test]
