@@ -218,7 +218,17 @@ struct GridHeader {
 }
 
 fn read_grid_header(cur: &mut Cursor<'_>) -> ParseResult<GridHeader> {
+    let flags_at = cur.pos();
     let compression = cur.u32("the grid's compression flags")?;
+    let known = header::COMPRESS_ZIP | header::COMPRESS_ACTIVE_MASK | header::COMPRESS_BLOSC;
+    if compression & !known != 0 {
+        return Err(ParseError::new(
+            flags_at,
+            format!(
+                "unknown compression flags {compression:#x} (known: zip 0x1, active mask 0x2, blosc 0x4)"
+            ),
+        ));
+    }
     let meta = header::read_metadata(cur)?;
     let transform = header::read_transform(cur)?;
     Ok(GridHeader {
@@ -248,6 +258,16 @@ fn scan(bytes: &[u8]) -> ParseResult<VdbFile> {
         if file_header.has_grid_offsets {
             let here = cur.pos() as i64;
             let len = bytes.len() as i64;
+            if desc.end_pos > len && here <= desc.grid_pos && desc.grid_pos <= desc.end_pos {
+                return Err(ParseError::new(
+                    desc.offset,
+                    format!(
+                        "grid \"{name}\" ends at byte {} but the file ends at byte {len} \
+                         (truncated?)",
+                        desc.end_pos
+                    ),
+                ));
+            }
             if !(here <= desc.grid_pos && desc.grid_pos <= desc.end_pos && desc.end_pos <= len) {
                 return Err(ParseError::new(
                     desc.offset,
@@ -502,7 +522,10 @@ fn read_density(
     .map_err(|e| match e {
         DensifyError::Format(message) => VolumeError::Format {
             path: path.to_path_buf(),
-            message: format!("grid \"{name}\": {message}"),
+            message: format!(
+                "grid \"{name}\": {message} (the tree at bytes {}..{})",
+                tree_entry.start, tree_entry.end
+            ),
         },
         DensifyError::Content(source) => VolumeError::Content {
             path: path.to_path_buf(),
