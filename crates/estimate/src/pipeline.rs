@@ -15,6 +15,10 @@ use crate::{
     EstimateError, PrecomputeConfig, Progress, SearchConfig, SearchResult, Stage, plot, search,
 };
 
+/// With an automatic mask, a pixel counts as visibly cloudy when one of its channels departs from
+/// the sky behind it by at least this many code values (in the photo and in the render alike).
+pub const VISIBILITY_THRESHOLD: f64 = 2.0;
+
 /// Default longest side of the working image: larger photos are estimated at this size and the
 /// outputs rendered at full size.
 pub const DEFAULT_MAX_SIZE: usize = 800;
@@ -132,10 +136,21 @@ fn photo_mask_and_sky(
             (mask.clone(), mask)
         }
         None => {
-            let mask =
+            // The sky is filled behind the grown mask (faint edges included); the histogram
+            // compares the pixels that visibly depart from the sky, without growth.
+            let grown =
                 cloud_mask(&photo.codes, w, h, &MaskConfig::default()).map_err(photo_error)?;
-            let fill = mask.fill_region();
-            (mask.cloud(), fill)
+            let tight = cloud_mask(
+                &photo.codes,
+                w,
+                h,
+                &MaskConfig {
+                    grow: 0,
+                    ..MaskConfig::default()
+                },
+            )
+            .map_err(photo_error)?;
+            (tight.cloud(), grown.fill_region())
         }
     };
     let sky = if need_sky {
@@ -206,9 +221,38 @@ pub fn run_estimate(
     let samples = stage.view_samples(&sun_depth, &job.precompute.view)?;
     timings.view_samples = t.elapsed().as_secs_f64();
 
-    // The photo's histograms over its cloud pixels.
-    let target = target_histograms(&work_photo.codes, &work_mask)?;
     let sky_image = stage.sky_image();
+    let mut search_config = job.search.clone();
+    let mut compared_mask = work_mask.clone();
+    if job.mask.is_none() {
+        // An automatic mask holds what departs visibly from the sky, with holes filled; compare
+        // the photo's pixels that depart from the render's sky by the visibility threshold, and
+        // the render's likewise, so both sides hold the same kind of pixel.
+        search_config.visibility_threshold = Some(VISIBILITY_THRESHOLD);
+        for ((keep, code), sky) in compared_mask
+            .iter_mut()
+            .zip(&work_photo.codes)
+            .zip(&sky_image)
+        {
+            if *keep {
+                let departure = (0..3)
+                    .map(|c| (i32::from(code[c]) - i32::from(srgb_code(sky[c]))).abs())
+                    .max()
+                    .unwrap_or(0);
+                *keep = f64::from(departure) >= VISIBILITY_THRESHOLD;
+            }
+        }
+        let compared = compared_mask.iter().filter(|&&m| m).count();
+        if compared == 0 {
+            return Err(EstimateError::Input(format!(
+                "{}: no pixel of the cloud mask departs visibly from the sky",
+                job.photo.display()
+            )));
+        }
+        search_config.photo_cloud_pixels = Some(compared);
+    }
+    // The photo's histograms over its compared cloud pixels.
+    let target = target_histograms(&work_photo.codes, &compared_mask)?;
     let sky_per_cloud: Vec<[f32; 3]> = samples
         .cloud_pixels()
         .iter()
@@ -220,7 +264,7 @@ pub fn run_estimate(
         target,
         stage.sun_color,
         stage.air_distance,
-        &job.search,
+        &search_config,
         progress,
     )?;
     timings.ga = result.ga_seconds;
@@ -257,7 +301,7 @@ pub fn run_estimate(
         evaluations: result.evaluations,
         distinct_extinctions: result.distinct_extinctions,
         timings: Timings::default(),
-        settings: job.search.clone(),
+        settings: search_config.clone(),
         photo_size: [full_w, full_h],
         working_size: [w, h],
         photo_cloud_pixels,

@@ -68,6 +68,13 @@ pub struct SearchConfig {
     /// At most this many cloud pixels (a stratified subset) are compared in the refinement; 0
     /// compares all.
     pub refine_pixels: usize,
+    /// Compare the render over the pixels whose code departs from the sky's by at least this
+    /// many code values in some channel (set when the photo's mask is automatic, so that both
+    /// sides hold the visibly cloudy pixels); `None` compares every pixel that meets the cloud.
+    pub visibility_threshold: Option<f64>,
+    /// The photo's cloud pixel count, with an automatic mask: the genetic search then compares
+    /// that many of the render's densest pixels.
+    pub photo_cloud_pixels: Option<usize>,
     /// Largest number of objective evaluations of the refinement.
     pub refine_evaluations: usize,
     /// Plain binary genes as in the paper (otherwise Gray coding, whose neighbouring values are
@@ -112,6 +119,8 @@ impl SearchConfig {
             refine: true,
             refine_pixels: 60_000,
             refine_evaluations: 300,
+            visibility_threshold: None,
+            photo_cloud_pixels: None,
             paper_coding: false,
             evaluator: EvaluatorConfig::default(),
         }
@@ -266,7 +275,27 @@ pub fn search(
         air: config.air,
         metric: Metric::Similarity,
     };
-    let subset = stratified_subset(n_cloud, config.ga_pixels);
+    // With an automatic mask, the genetic search compares the render's densest pixels, as many
+    // as the photo's mask holds: the faint rims that the photo's mask cannot see are left out.
+    let candidates: Option<Vec<u32>> =
+        match (config.visibility_threshold, config.photo_cloud_pixels) {
+            (Some(_), Some(count)) if count < n_cloud => {
+                let depths = samples.view_depths();
+                let mut order: Vec<u32> = (0..n_cloud as u32).collect();
+                order.sort_by(|&a, &b| depths[b as usize].total_cmp(&depths[a as usize]));
+                order.truncate(count.max(1));
+                order.sort_unstable();
+                Some(order)
+            }
+            _ => None,
+        };
+    let subset = match &candidates {
+        Some(c) => Some(match stratified_subset(c.len(), config.ga_pixels) {
+            Some(picked) => picked.iter().map(|&i| c[i as usize]).collect(),
+            None => c.clone(),
+        }),
+        None => stratified_subset(n_cloud, config.ga_pixels),
+    };
     let ga_objective = objective_for(
         &base,
         sky_per_cloud_pixel,
@@ -357,30 +386,60 @@ pub fn search(
     let generation_count = ga.generations;
 
     if config.refine {
-        let refined = refine(
-            samples,
-            sky_per_cloud_pixel,
-            &base.target,
-            sun_color,
-            air_distance,
-            config,
+        // With an automatic mask the photo's cloud is what departs visibly from its sky, so the
+        // render is compared over the pixels that do so too: chosen at the current estimate,
+        // refined, chosen again.
+        let rounds = if config.visibility_threshold.is_some() {
+            2
+        } else {
+            1
+        };
+        let mut refined = Refined {
             genes,
-            &mut |step, distance| {
-                history.push(HistoryEntry {
-                    seconds: start.elapsed().as_secs_f64(),
-                    generation: generation_count + step,
-                    best: best.similarity,
-                    mean: best.similarity,
-                    phase: "refine",
-                });
-                progress(&Progress {
-                    phase: "refine",
-                    step,
-                    total: config.refine_evaluations,
-                    best: -distance,
-                });
-            },
-        );
+            air_extinction: best.air_extinction,
+            evaluations: 0,
+        };
+        for _ in 0..rounds {
+            let candidates = config.visibility_threshold.map(|threshold| {
+                let terms = full_cache.get(refined.genes[0]);
+                visible_pixels(
+                    &terms,
+                    sky_per_cloud_pixel,
+                    sun_color,
+                    air_distance,
+                    refined.genes,
+                    refined.air_extinction,
+                    threshold,
+                )
+            });
+            let spent = refined.evaluations;
+            refined = refine(
+                samples,
+                sky_per_cloud_pixel,
+                &base.target,
+                sun_color,
+                air_distance,
+                config,
+                refined.genes,
+                candidates.as_deref(),
+                &mut |step, distance| {
+                    history.push(HistoryEntry {
+                        seconds: start.elapsed().as_secs_f64(),
+                        generation: generation_count + spent + step,
+                        best: best.similarity,
+                        mean: best.similarity,
+                        phase: "refine",
+                    });
+                    progress(&Progress {
+                        phase: "refine",
+                        step: spent + step,
+                        total: config.refine_evaluations * rounds,
+                        best: -distance,
+                    });
+                },
+            );
+            refined.evaluations += spent;
+        }
         evaluations += refined.evaluations;
         genes = refined.genes;
         // Report eq. 5 at the refined parameters, with the refined air extinctions.
@@ -443,9 +502,16 @@ fn refine(
     air_distance: f64,
     config: &SearchConfig,
     start: [f64; 3],
+    candidates: Option<&[u32]>,
     on_step: &mut dyn FnMut(usize, f64),
 ) -> Refined {
-    let subset = stratified_subset(samples.cloud_pixel_count(), config.refine_pixels);
+    let subset = match candidates {
+        Some(c) => Some(match stratified_subset(c.len(), config.refine_pixels) {
+            Some(picked) => picked.iter().map(|&i| c[i as usize]).collect(),
+            None => c.to_vec(),
+        }),
+        None => stratified_subset(samples.cloud_pixel_count(), config.refine_pixels),
+    };
     let pick = |c: usize| -> Vec<f32> {
         match &subset {
             Some(p) => p
@@ -561,4 +627,34 @@ fn refine(
         air_extinction,
         evaluations: evaluations.get(),
     }
+}
+
+/// The cloud pixels (indices into the samples' cloud pixels) whose render at `genes` and `air`
+/// departs from the sky behind it by at least `threshold` code values in some channel.
+fn visible_pixels(
+    terms: &CloudTerms,
+    sky_per_cloud_pixel: &[[f32; 3]],
+    sun_color: [f64; 3],
+    air_distance: f64,
+    genes: [f64; 3],
+    air: [f64; 3],
+    threshold: f64,
+) -> Vec<u32> {
+    use cloudfit_histogram::srgb_code;
+    let transmittance = air.map(|a| (-a * air_distance).exp());
+    (0..sky_per_cloud_pixel.len())
+        .filter(|&i| {
+            (0..3).any(|c| {
+                let sky = f64::from(sky_per_cloud_pixel[i][c]);
+                let cloud = sun_color[c]
+                    * (genes[1] * f64::from(terms.sun[i]) + genes[2] * f64::from(terms.ambient[i]))
+                    + sky * f64::from(terms.transmittance[i]);
+                let seen = sky + (cloud - sky) * transmittance[c];
+                let departure =
+                    (i32::from(srgb_code(seen as f32)) - i32::from(srgb_code(sky as f32))).abs();
+                f64::from(departure) >= threshold
+            })
+        })
+        .map(|i| i as u32)
+        .collect()
 }

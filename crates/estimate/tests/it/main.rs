@@ -1,0 +1,99 @@
+//! Integration tests of the estimation: small synthetic cases estimated back.
+
+use std::path::PathBuf;
+
+use cloudfit_estimate::{
+    DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, SearchConfig, SynthSpec, compare,
+    run_estimate, synth_case, write_synth_case,
+};
+use cloudfit_integrator::Params;
+use cloudfit_scene::SkySpec;
+use glam::DVec3;
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cloudfit-estimate-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn small_spec(truth: Params) -> SynthSpec {
+    SynthSpec {
+        seed: 3,
+        dims: [70, 26, 46],
+        width: 160,
+        height: 120,
+        sun_direction: DVec3::new(0.5, 0.7, -0.5),
+        sun_color: [1.0, 0.95, 0.88],
+        sky: SkySpec::Constant([0.28, 0.48, 0.86]),
+        truth,
+    }
+}
+
+fn estimate(spec: &SynthSpec, search: SearchConfig, name: &str) -> Params {
+    let case = synth_case(spec).unwrap();
+    let dir = temp_dir(name);
+    let files = write_synth_case(&case, &dir.join("input"), false).unwrap();
+    let job = EstimateJob {
+        scene: files.scene,
+        photo: files.photo,
+        mask: Some(files.mask),
+        out_dir: dir.join("output"),
+        search,
+        precompute: PrecomputeConfig::default(),
+        max_size: DEFAULT_MAX_SIZE,
+    };
+    let report = run_estimate(&job, &mut |_| {}).unwrap();
+    for name in [
+        "params.json",
+        "render.png",
+        "render.exr",
+        "composite.png",
+        "convergence.png",
+        "report.json",
+        "mask.png",
+        "sky.png",
+    ] {
+        assert!(dir.join("output").join(name).is_file(), "{name} written");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    report.params
+}
+
+#[test]
+fn recovers_a_small_synthetic_case_within_two_percent() {
+    let truth = Params {
+        extinction: 0.4613,
+        albedo: 0.5372,
+        ambient: 0.2231,
+        air_extinction: [0.4177, 0.7362, 1.2519],
+    };
+    let spec = small_spec(truth);
+    let estimate = estimate(&spec, SearchConfig::default_with_seed(5), "default");
+    for (name, t, e, error) in compare(&truth, &estimate) {
+        println!(
+            "{name}: truth {t:.4} estimate {e:.4} error {:.3}%",
+            100.0 * error
+        );
+        assert!(error < 0.02, "{name}: truth {t} estimate {e}");
+    }
+}
+
+#[test]
+fn paper_mode_recovers_on_grid_truth() {
+    // Every value on the paper's grids: 8-bit genes over 0..1, air in steps of 0.1.
+    let truth = Params {
+        extinction: 110.0 / 255.0,
+        albedo: 150.0 / 255.0,
+        ambient: 50.0 / 255.0,
+        air_extinction: [0.4, 0.7, 1.2],
+    };
+    let spec = small_spec(truth);
+    let estimate = estimate(&spec, SearchConfig::paper(2), "paper");
+    for (name, t, e, error) in compare(&truth, &estimate) {
+        println!(
+            "{name}: truth {t:.4} estimate {e:.4} error {:.3}%",
+            100.0 * error
+        );
+        assert!(error < 0.02, "{name}: truth {t} estimate {e}");
+    }
+}
