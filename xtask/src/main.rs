@@ -31,8 +31,25 @@ fn main() -> anyhow::Result<()> {
         Some("synth") => {
             let seed: u64 = value("--seed").unwrap_or_else(|| "1".into()).parse()?;
             let out = PathBuf::from(value("--out").context("synth needs --out DIR")?);
-            let spec = case_spec(seed, false);
-            let case = synth_case(&spec)?;
+            let mut spec = case_spec(seed, flag("--paper-scale"));
+            let numbers = |text: String| -> anyhow::Result<Vec<usize>> {
+                text.split(',').map(|n| Ok(n.trim().parse()?)).collect()
+            };
+            if let Some(dims) = value("--dims") {
+                let dims = numbers(dims)?;
+                anyhow::ensure!(dims.len() == 3, "--dims takes NX,NY,NZ");
+                spec.dims = [dims[0], dims[1], dims[2]];
+            }
+            if let Some(size) = value("--size") {
+                let size = numbers(size)?;
+                anyhow::ensure!(size.len() == 2, "--size takes WIDTH,HEIGHT");
+                (spec.width, spec.height) = (size[0], size[1]);
+            }
+            let case = if value("--dims").is_some() || value("--size").is_some() {
+                synth_case(&spec)?
+            } else {
+                well_exposed_case(seed, flag("--paper-scale"))?
+            };
             let files = write_synth_case(&case, &out, flag("--sky-from-photo"))?;
             println!(
                 "wrote {} (truth in {})",
@@ -47,7 +64,10 @@ fn main() -> anyhow::Result<()> {
             probe(&case_spec(seed, flag("--paper-scale")), flag("--emd"))
         }
         _ => {
-            eprintln!("usage: cargo xtask synth --seed N --out DIR [--sky-from-photo]");
+            eprintln!(
+                "usage: cargo xtask synth --seed N --out DIR [--sky-from-photo] [--paper-scale] [--dims NX,NY,NZ] [--size W,H]"
+            );
+            eprintln!("       cargo xtask probe --seed N [--paper-scale] [--emd]");
             eprintln!("       cargo xtask validate [--quick]");
             bail!("unknown task")
         }
@@ -58,7 +78,41 @@ fn main() -> anyhow::Result<()> {
 /// grids), a sun direction, a sky model and a sun colour of its own; seed 0 is the paper-scale
 /// case.
 fn case_spec(seed: u64, paper_scale: bool) -> SynthSpec {
-    let mut rng = ChaCha8Rng::seed_from_u64(0x0C10_DF17 ^ seed);
+    case_spec_attempt(seed, 0, paper_scale)
+}
+
+/// Largest fraction of a synthetic photo's cloud pixels that may be clipped at code 255 in a
+/// channel. A photo whose cloud is mostly white carries no information about the parameters
+/// (every value above the clip looks the same), so such draws are redrawn, as a photographer
+/// would expose for the cloud.
+const MAX_CLIPPED: f64 = 0.02;
+
+/// Case `seed` drawn until its photo is well exposed (deterministic: attempt `k` uses its own
+/// seeded stream).
+fn well_exposed_case(seed: u64, paper_scale: bool) -> anyhow::Result<cloudfit_estimate::SynthCase> {
+    for attempt in 0..50 {
+        let case = synth_case(&case_spec_attempt(seed, attempt, paper_scale))?;
+        let cloud: Vec<&[u8; 3]> = case
+            .photo
+            .iter()
+            .zip(&case.mask)
+            .filter(|(_, m)| **m)
+            .map(|(p, _)| p)
+            .collect();
+        let clipped = (0..3)
+            .map(|c| {
+                cloud.iter().filter(|p| p[c] == 255).count() as f64 / cloud.len().max(1) as f64
+            })
+            .fold(0.0, f64::max);
+        if clipped <= MAX_CLIPPED {
+            return Ok(case);
+        }
+    }
+    bail!("no well-exposed draw for case {seed}")
+}
+
+fn case_spec_attempt(seed: u64, attempt: u64, paper_scale: bool) -> SynthSpec {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x0C10_DF17 ^ seed ^ (attempt << 32));
     let mut draw = |lo: f64, hi: f64| lo + (hi - lo) * rng.random::<f64>();
     let truth = Params {
         extinction: draw(0.25, 0.75),
@@ -102,6 +156,7 @@ fn case_spec(seed: u64, paper_scale: bool) -> SynthSpec {
 /// Prints the similarity at the truth and around it: how sharp the optimum is, and how close to
 /// 1 the evaluator gets on the full-quality photo.
 fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
+    let spec = &well_exposed_case(spec.seed, spec.dims[0] > 200)?.spec;
     use cloudfit_estimate::{AirSearch, Metric, Objective, Stage};
     use cloudfit_histogram::ChannelHistogram;
     use cloudfit_integrator::{Evaluator, EvaluatorConfig};
@@ -160,6 +215,22 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
         );
     };
     show("truth", t.extinction, t.albedo, t.ambient);
+    let transport = cloudfit_estimate::transport::TransportObjective::new(
+        &objective.target,
+        objective.sky.clone(),
+        objective.sun_color,
+        objective.air_distance,
+        2.0,
+    );
+    let w2 = |k: f64, b: f64, m: f64| transport.evaluate(&evaluator.terms(k), b, m);
+    println!(
+        "transport at truth {:?}",
+        w2(t.extinction, t.albedo, t.ambient)
+    );
+    if let Some(other) = std::env::args().skip_while(|a| a != "--at").nth(1) {
+        let v: Vec<f64> = other.split(',').map(|x| x.parse().unwrap_or(0.0)).collect();
+        println!("transport at {v:?}: {:?}", w2(v[0], v[1], v[2]));
+    }
     for f in [0.99, 1.01, 0.98, 1.02] {
         show(
             &format!("extinction x{f}"),
@@ -186,10 +257,10 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
 fn validate(quick: bool) -> anyhow::Result<()> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let work = root.join("target").join("validate");
-    let mut cases: Vec<(String, SynthSpec)> = (1..=10)
-        .map(|seed| (format!("seed {seed}"), case_spec(seed, false)))
+    let mut cases: Vec<(String, u64, bool)> = (1..=10)
+        .map(|seed| (format!("seed {seed}"), seed, false))
         .collect();
-    cases.push(("paper scale".into(), case_spec(11, true)));
+    cases.push(("paper scale".into(), 11, true));
     if quick {
         cases = vec![cases[0].clone(), cases[1].clone()];
     }
@@ -199,8 +270,9 @@ fn validate(quick: bool) -> anyhow::Result<()> {
     );
     let mut worst: f64 = 0.0;
     let mut failures = Vec::new();
-    for (name, spec) in &cases {
-        let case = synth_case(spec)?;
+    for (name, seed, paper_scale) in &cases {
+        let case = well_exposed_case(*seed, *paper_scale)?;
+        let spec = &case.spec;
         for as_user in [false, true] {
             let mode = if as_user { "auto" } else { "mask" };
             let dir = work.join(format!("{}-{mode}", name.replace(' ', "-")));

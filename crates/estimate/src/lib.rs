@@ -39,7 +39,7 @@ pub mod plot;
 mod prepare;
 mod search;
 mod synth;
-mod transport;
+pub mod transport;
 
 pub use demo::{DemoOutcome, compare, demo_spec, run_demo};
 pub use error::EstimateError;

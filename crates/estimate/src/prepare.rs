@@ -28,7 +28,7 @@ impl Default for PrecomputeConfig {
             skip_empty: true,
             occupancy_block: 8,
             sun: SunDepthConfig::default(),
-            view: ViewConfig { step: 0.25 },
+            view: ViewConfig { step: 0.125 },
         }
     }
 }

@@ -58,6 +58,13 @@ pub struct SearchConfig {
     pub target_similarity: f64,
     /// Seed of every random choice.
     pub seed: u64,
+    /// What the genetic search maximises: eq. 5 (the paper), or minus the earth mover's distance,
+    /// which keeps pointing toward the photo where eq. 5 is flat (far from it, histograms that do
+    /// not overlap all score the same).
+    pub ga_metric: Metric,
+    /// Refinements started from this many distinct good individuals of the genetic search; the
+    /// best is kept.
+    pub refine_starts: usize,
     /// The air search for the individuals of the genetic search.
     pub air: AirSearch,
     /// At most this many cloud pixels (a stratified subset) are compared during the genetic
@@ -92,6 +99,7 @@ impl SearchConfig {
         Self {
             air: AirSearch::PAPER,
             ga_pixels: 0,
+            ga_metric: Metric::Similarity,
             refine: false,
             paper_coding: true,
             ..Self::default_with_seed(seed)
@@ -116,6 +124,8 @@ impl SearchConfig {
                 ..AirSearch::PAPER
             },
             ga_pixels: 12_000,
+            ga_metric: Metric::EarthMover,
+            refine_starts: 3,
             refine: true,
             refine_pixels: 60_000,
             refine_evaluations: 300,
@@ -301,6 +311,14 @@ pub fn search(
         sky_per_cloud_pixel,
         subset.as_deref(),
         config.air,
+        config.ga_metric,
+    );
+    // Eq. 5 of the best individual, for the history, when the search scores by another metric.
+    let ga_paper_objective = objective_for(
+        &base,
+        sky_per_cloud_pixel,
+        subset.as_deref(),
+        config.air,
         Metric::Similarity,
     );
     let ga_evaluator = match &subset {
@@ -321,7 +339,9 @@ pub fn search(
         seed: config.seed,
         gray: !config.paper_coding,
     };
-    let mut best_seen: Option<([f64; 3], Evaluation)> = None;
+    let best_seen: std::cell::RefCell<Option<([f64; 3], Evaluation, f64)>> =
+        std::cell::RefCell::new(None);
+    let mut evaluated: Vec<([f64; 3], f64)> = Vec::new();
     let ga = crate::ga_bridge::run(
         &ga_config,
         &mut |batch: &[[f64; 3]]| {
@@ -333,22 +353,39 @@ pub fn search(
                 .map(|(genes, terms)| ga_objective.evaluate(terms, genes[1], genes[2]))
                 .collect();
             evaluations += batch.len();
-            for (genes, evaluation) in batch.iter().zip(&results) {
+            let mut best_seen = best_seen.borrow_mut();
+            for ((genes, evaluation), terms) in batch.iter().zip(&results).zip(&terms) {
+                evaluated.push((*genes, evaluation.similarity));
                 if best_seen
                     .as_ref()
-                    .is_none_or(|(_, b)| evaluation.similarity > b.similarity)
+                    .is_none_or(|(_, b, _)| evaluation.similarity > b.similarity)
                 {
-                    best_seen = Some((*genes, *evaluation));
+                    let paper = if config.ga_metric == Metric::Similarity {
+                        evaluation.similarity
+                    } else {
+                        ga_paper_objective
+                            .evaluate(terms, genes[1], genes[2])
+                            .similarity
+                    };
+                    *best_seen = Some((*genes, *evaluation, paper));
                 }
             }
             results.iter().map(|e| e.similarity).collect()
         },
         &mut |generation, best, mean| {
+            // The history holds eq. 5 similarities; the population mean only when the search
+            // scores by eq. 5 itself.
+            let paper_best = best_seen.borrow().as_ref().map_or(best, |b| b.2);
+            let paper_mean = if config.ga_metric == Metric::Similarity {
+                mean
+            } else {
+                f64::NAN
+            };
             history.push(HistoryEntry {
                 seconds: start.elapsed().as_secs_f64(),
                 generation,
-                best,
-                mean,
+                best: paper_best,
+                mean: paper_mean,
                 phase: "ga",
             });
             progress(&Progress {
@@ -362,7 +399,7 @@ pub fn search(
     let ga_seconds = start.elapsed().as_secs_f64();
     let distinct_ga = ga_cache.terms.len();
     drop(ga_cache);
-    let Some((mut genes, _)) = best_seen else {
+    let Some((mut genes, _, _)) = best_seen.into_inner() else {
         return Err(EstimateError::Search(
             "the genetic search evaluated nothing".into(),
         ));
@@ -394,52 +431,91 @@ pub fn search(
         } else {
             1
         };
-        let mut refined = Refined {
+        // Starts: the best individual, then the next best ones that lie at least eight grid
+        // steps away from every start already taken (other basins of a rugged landscape).
+        evaluated.sort_by(|x, y| y.1.total_cmp(&x.1));
+        let ranges = [config.extinction, config.albedo, config.ambient];
+        let grid_step = 1.0 / ((1u64 << config.bits) - 1) as f64;
+        let mut starts: Vec<[f64; 3]> = vec![genes];
+        for (candidate, _) in &evaluated {
+            if starts.len() >= config.refine_starts.max(1) {
+                break;
+            }
+            let far = starts.iter().all(|s| {
+                (0..3).any(|a| {
+                    (candidate[a] - s[a]).abs() / ranges[a].width().max(1e-300) >= 8.0 * grid_step
+                })
+            });
+            if far {
+                starts.push(*candidate);
+            }
+        }
+        let mut winner: Option<Refined> = None;
+        let mut spent_total = 0usize;
+        for start_genes in starts {
+            let start_air = evaluate_full(start_genes, &mut full_cache).air_extinction;
+            let mut refined = Refined {
+                genes: start_genes,
+                air_extinction: start_air,
+                evaluations: 0,
+                distance: f64::INFINITY,
+            };
+            for _ in 0..rounds {
+                let candidates = config.visibility_threshold.map(|threshold| {
+                    let terms = full_cache.get(refined.genes[0]);
+                    visible_pixels(
+                        &terms,
+                        sky_per_cloud_pixel,
+                        sun_color,
+                        air_distance,
+                        refined.genes,
+                        refined.air_extinction,
+                        threshold,
+                    )
+                });
+                let spent = spent_total + refined.evaluations;
+                refined = refine(
+                    samples,
+                    sky_per_cloud_pixel,
+                    &base.target,
+                    sun_color,
+                    air_distance,
+                    config,
+                    refined.genes,
+                    candidates.as_deref(),
+                    &mut |step, distance| {
+                        history.push(HistoryEntry {
+                            seconds: start.elapsed().as_secs_f64(),
+                            generation: generation_count + spent + step,
+                            best: best.similarity,
+                            mean: best.similarity,
+                            phase: "refine",
+                        });
+                        progress(&Progress {
+                            phase: "refine",
+                            step: spent + step,
+                            total: config.refine_evaluations * rounds * config.refine_starts.max(1),
+                            best: -distance,
+                        });
+                    },
+                );
+                refined.evaluations += spent - spent_total;
+            }
+            spent_total += refined.evaluations;
+            if winner
+                .as_ref()
+                .is_none_or(|w| refined.distance < w.distance)
+            {
+                winner = Some(refined);
+            }
+        }
+        let mut refined = winner.unwrap_or(Refined {
             genes,
             air_extinction: best.air_extinction,
             evaluations: 0,
-        };
-        for _ in 0..rounds {
-            let candidates = config.visibility_threshold.map(|threshold| {
-                let terms = full_cache.get(refined.genes[0]);
-                visible_pixels(
-                    &terms,
-                    sky_per_cloud_pixel,
-                    sun_color,
-                    air_distance,
-                    refined.genes,
-                    refined.air_extinction,
-                    threshold,
-                )
-            });
-            let spent = refined.evaluations;
-            refined = refine(
-                samples,
-                sky_per_cloud_pixel,
-                &base.target,
-                sun_color,
-                air_distance,
-                config,
-                refined.genes,
-                candidates.as_deref(),
-                &mut |step, distance| {
-                    history.push(HistoryEntry {
-                        seconds: start.elapsed().as_secs_f64(),
-                        generation: generation_count + spent + step,
-                        best: best.similarity,
-                        mean: best.similarity,
-                        phase: "refine",
-                    });
-                    progress(&Progress {
-                        phase: "refine",
-                        step: spent + step,
-                        total: config.refine_evaluations * rounds,
-                        best: -distance,
-                    });
-                },
-            );
-            refined.evaluations += spent;
-        }
+            distance: f64::INFINITY,
+        });
+        refined.evaluations = spent_total;
         evaluations += refined.evaluations;
         genes = refined.genes;
         // Report eq. 5 at the refined parameters, with the refined air extinctions.
@@ -489,6 +565,8 @@ struct Refined {
     genes: [f64; 3],
     air_extinction: [f64; 3],
     evaluations: usize,
+    /// The transport distance at `genes`.
+    distance: f64,
 }
 
 /// Nelder-Mead over (extinction, albedo, ambient), in coordinates scaled by each range, on the
@@ -621,11 +699,12 @@ fn refine(
     }
     simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
     let best = simplex[0].0;
-    let (_, air_extinction) = f(&best);
+    let (distance, air_extinction) = f(&best);
     Refined {
         genes: to_params(&best),
         air_extinction,
         evaluations: evaluations.get(),
+        distance,
     }
 }
 

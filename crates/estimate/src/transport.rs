@@ -1,11 +1,21 @@
-//! A smooth objective for the refinement: the squared Wasserstein-2 distance between the photo's
-//! colour distribution and the render's, per channel, in sRGB code units.
+//! The refinement's objective: the earth mover's distance between the photo's colour histogram and
+//! the render's, per channel, in sRGB code units.
+//!
+//! By default the render's codes are rounded as a PNG writer would, so that at the true parameters
+//! the distance is 0 (measured: a search from the genetic algorithm's best lands on the truth to
+//! 0.01 %). Nelder-Mead copes with the distance being piecewise constant: with thousands of
+//! pixels its steps are tiny. The soft variant below is smooth but biased, and kept switchable
+//! for comparison ([`TransportObjective::hard`]):
 //!
 //! The histograms of eq. 5 are piecewise constant in the parameters (a pixel counts only when it
-//! changes bin), which leaves the optimum flat at the scale of a few per cent. Comparing the
-//! *sorted* values instead, with the render's values encoded but not rounded, gives a distance that
-//! moves smoothly with every parameter and still needs no pixel correspondence: like a histogram,
-//! it only compares distributions. At the true parameters it is about 1/12 (the photo's rounding).
+//! changes bin) and their L1 distance saturates away from the optimum. Here each render pixel's
+//! unrounded code value `x` spreads its unit mass uniformly over `[x - 1/2, x + 1/2]`, that is
+//! linearly over the two nearest codes: the histogram the render would have under uniform
+//! dither, so it moves continuously with every parameter, and its expected difference from the
+//! rounded histogram is zero (rounding does not bias the optimum, as comparing sorted values
+//! would, which favours parameters that squeeze the values toward code centres). The earth
+//! mover's distance then grows with how far the colours are off. No pixel correspondence is
+//! needed: like eq. 5 it compares distributions only.
 
 use std::sync::LazyLock;
 
@@ -45,14 +55,15 @@ pub fn encode_continuous(linear: f32) -> f32 {
 /// The photo's quantiles and the sky behind each compared render pixel, per channel.
 #[derive(Clone, Debug)]
 pub struct TransportObjective {
-    /// For each channel, the photo's code at the quantile `(i + 0.5) / n` for `i` in `0..n`,
-    /// with `n` the number of compared render pixels.
-    quantiles: [Vec<f32>; 3],
+    /// For each channel, the photo's normalised cumulative histogram at codes 0..=255.
+    target_cdf: [Vec<f64>; 3],
     /// Sky radiance behind each compared render pixel, per channel.
     sky: [Vec<f32>; 3],
     sun_color: [f64; 3],
     air_distance: f64,
     air_max: f64,
+    /// Bin rounded codes instead of spreading each pixel over its two nearest codes.
+    pub hard: bool,
 }
 
 impl TransportObjective {
@@ -64,18 +75,31 @@ impl TransportObjective {
         air_distance: f64,
         air_max: f64,
     ) -> Self {
-        let n = sky[0].len();
-        let quantiles = [0, 1, 2].map(|c| photo_quantiles(&target[c], n));
+        let target_cdf = [0, 1, 2].map(|c| {
+            let total = f64::from(target[c].total().max(1));
+            let mut cumulative = 0.0;
+            target[c]
+                .counts()
+                .iter()
+                .map(|&count| {
+                    cumulative += f64::from(count);
+                    cumulative / total
+                })
+                .collect()
+        });
         Self {
-            quantiles,
+            target_cdf,
             sky,
             sun_color,
             air_distance,
             air_max,
+            hard: true,
         }
     }
 
-    /// Mean squared difference of sorted values, for one channel at one air extinction.
+    /// The earth mover's distance, in code values, between the photo's histogram and the
+    /// render's soft histogram, for one channel at one air extinction. `scratch` holds the soft
+    /// histogram (257 entries, reused).
     pub fn channel_distance(
         &self,
         terms: &CloudTerms,
@@ -90,20 +114,32 @@ impl TransportObjective {
         let (albedo, ambient) = (albedo as f32, ambient as f32);
         let air = (-air_extinction * self.air_distance).exp() as f32;
         scratch.clear();
-        scratch.extend((0..sky.len()).map(|i| {
+        scratch.resize(257, 0.0);
+        for (i, &sky) in sky.iter().enumerate() {
             let cloud = sun * (albedo * terms.sun[i] + ambient * terms.ambient[i])
-                + sky[i] * terms.transmittance[i];
-            encode_continuous(sky[i] + (cloud - sky[i]) * air)
-        }));
-        // Nearly sorted from one call to the next: the stable merge sort is near linear then.
-        scratch.sort_by(f32::total_cmp);
-        let q = &self.quantiles[channel];
-        let sum: f64 = scratch
-            .iter()
-            .zip(q)
-            .map(|(&v, &p)| f64::from(v - p).powi(2))
-            .sum();
-        sum / scratch.len().max(1) as f64
+                + sky * terms.transmittance[i];
+            let linear = sky + (cloud - sky) * air;
+            if self.hard {
+                scratch[usize::from(cloudfit_histogram::srgb_code(linear))] += 1.0;
+            } else {
+                let x = encode_continuous(linear);
+                let low = (x as usize).min(255);
+                let frac = x - low as f32;
+                scratch[low] += 1.0 - frac;
+                scratch[low + 1] += frac;
+            }
+        }
+        // Mass past 255 stays at 255 (the clip).
+        scratch[255] += scratch[256];
+        let n = sky.len().max(1) as f64;
+        let target = &self.target_cdf[channel];
+        let mut cumulative = 0.0f64;
+        let mut distance = 0.0f64;
+        for level in 0..255 {
+            cumulative += f64::from(scratch[level]);
+            distance += (cumulative / n - target[level]).abs();
+        }
+        distance
     }
 
     /// The air extinction minimising one channel's distance: a scan in steps of 0.1 over
@@ -157,7 +193,7 @@ impl TransportObjective {
 
     /// The summed distance of all channels, each at its best air extinction, and those airs.
     pub fn evaluate(&self, terms: &CloudTerms, albedo: f64, ambient: f64) -> (f64, [f64; 3]) {
-        let mut scratch = Vec::with_capacity(self.sky[0].len());
+        let mut scratch = Vec::with_capacity(257);
         let mut total = 0.0;
         let mut airs = [0.0; 3];
         for (channel, air) in airs.iter_mut().enumerate() {
@@ -167,22 +203,4 @@ impl TransportObjective {
         }
         (total, airs)
     }
-}
-
-/// The photo's code at quantiles `(i + 0.5) / n`, `i` in `0..n`.
-fn photo_quantiles(histogram: &ChannelHistogram, n: usize) -> Vec<f32> {
-    let counts = histogram.counts();
-    let total = f64::from(histogram.total().max(1));
-    let mut out = Vec::with_capacity(n);
-    let mut level = 0usize;
-    let mut cumulative = f64::from(counts[0]);
-    for i in 0..n {
-        let u = (i as f64 + 0.5) / n as f64 * total;
-        while cumulative < u && level + 1 < counts.len() {
-            level += 1;
-            cumulative += f64::from(counts[level]);
-        }
-        out.push(level as f32);
-    }
-    out
 }
