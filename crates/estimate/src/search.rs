@@ -631,74 +631,89 @@ fn refine(
     let scale = |a: usize, v: f64| (v - ranges[a].min) / ranges[a].width().max(1e-300);
     let x0 = [scale(0, start[0]), scale(1, start[1]), scale(2, start[2])];
     // Initial simplex: a few grid steps along each axis (fixed ranges stay put).
-    let step = 6.0 / ((1u64 << config.bits) - 1) as f64;
-    let mut simplex: Vec<([f64; 3], f64)> = Vec::with_capacity(4);
-    simplex.push((x0, f(&x0).0));
-    for axis in 0..3 {
-        let mut x = x0;
-        if ranges[axis].width() > 0.0 {
-            x[axis] = if x[axis] + step <= 1.0 {
-                x[axis] + step
-            } else {
-                x[axis] - step
-            };
-        }
-        simplex.push((x, f(&x).0));
-    }
+    let grid_step = 1.0 / ((1u64 << config.bits) - 1) as f64;
     let clamp01 = |x: [f64; 3]| x.map(|v| v.clamp(0.0, 1.0));
     let mut iteration = 0usize;
-    while evaluations.get() < config.refine_evaluations {
-        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let diameter = simplex[1..]
-            .iter()
-            .map(|(x, _)| {
-                (0..3)
-                    .map(|a| (x[a] - simplex[0].0[a]).abs())
-                    .fold(0.0, f64::max)
-            })
-            .fold(0.0, f64::max);
-        if diameter < 1e-7 {
-            break;
+    let mut best_point = (x0, f(&x0).0);
+    // Nelder-Mead stalls on the plateaus of a piecewise-constant distance: restart it from its
+    // best point with a fresh, larger simplex until a restart no longer improves.
+    for restart in 0..4 {
+        let step = grid_step * [6.0, 12.0, 6.0, 24.0][restart];
+        let x0 = best_point.0;
+        let mut simplex: Vec<([f64; 3], f64)> = Vec::with_capacity(4);
+        simplex.push(best_point);
+        for axis in 0..3 {
+            let mut x = x0;
+            if ranges[axis].width() > 0.0 {
+                x[axis] = if x[axis] + step <= 1.0 {
+                    x[axis] + step
+                } else {
+                    x[axis] - step
+                };
+            }
+            simplex.push((x, f(&x).0));
         }
-        iteration += 1;
-        on_step(iteration, simplex[0].1);
-        let centroid = [0, 1, 2].map(|a| simplex[..3].iter().map(|(x, _)| x[a]).sum::<f64>() / 3.0);
-        let worst = simplex[3];
-        let along =
-            |t: f64| clamp01([0, 1, 2].map(|a| centroid[a] + t * (worst.0[a] - centroid[a])));
-        let reflected = along(-1.0);
-        let fr = f(&reflected).0;
-        if fr < simplex[0].1 {
-            let expanded = along(-2.0);
-            let fe = f(&expanded).0;
-            simplex[3] = if fe < fr {
-                (expanded, fe)
+        while evaluations.get() < config.refine_evaluations {
+            simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+            let diameter = simplex[1..]
+                .iter()
+                .map(|(x, _)| {
+                    (0..3)
+                        .map(|a| (x[a] - simplex[0].0[a]).abs())
+                        .fold(0.0, f64::max)
+                })
+                .fold(0.0, f64::max);
+            if diameter < 1e-7 {
+                break;
+            }
+            iteration += 1;
+            on_step(iteration, simplex[0].1);
+            let centroid =
+                [0, 1, 2].map(|a| simplex[..3].iter().map(|(x, _)| x[a]).sum::<f64>() / 3.0);
+            let worst = simplex[3];
+            let along =
+                |t: f64| clamp01([0, 1, 2].map(|a| centroid[a] + t * (worst.0[a] - centroid[a])));
+            let reflected = along(-1.0);
+            let fr = f(&reflected).0;
+            if fr < simplex[0].1 {
+                let expanded = along(-2.0);
+                let fe = f(&expanded).0;
+                simplex[3] = if fe < fr {
+                    (expanded, fe)
+                } else {
+                    (reflected, fr)
+                };
+            } else if fr < simplex[2].1 {
+                simplex[3] = (reflected, fr);
             } else {
-                (reflected, fr)
-            };
-        } else if fr < simplex[2].1 {
-            simplex[3] = (reflected, fr);
-        } else {
-            let contracted = if fr < worst.1 {
-                along(-0.5)
-            } else {
-                along(0.5)
-            };
-            let fc = f(&contracted).0;
-            if fc < worst.1.min(fr) {
-                simplex[3] = (contracted, fc);
-            } else {
-                // Shrink toward the best vertex.
-                let best = simplex[0].0;
-                for vertex in simplex.iter_mut().skip(1) {
-                    let x = [0, 1, 2].map(|a| best[a] + 0.5 * (vertex.0[a] - best[a]));
-                    *vertex = (x, f(&x).0);
+                let contracted = if fr < worst.1 {
+                    along(-0.5)
+                } else {
+                    along(0.5)
+                };
+                let fc = f(&contracted).0;
+                if fc < worst.1.min(fr) {
+                    simplex[3] = (contracted, fc);
+                } else {
+                    // Shrink toward the best vertex.
+                    let best = simplex[0].0;
+                    for vertex in simplex.iter_mut().skip(1) {
+                        let x = [0, 1, 2].map(|a| best[a] + 0.5 * (vertex.0[a] - best[a]));
+                        *vertex = (x, f(&x).0);
+                    }
                 }
             }
         }
+        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let improved = simplex[0].1 < best_point.1;
+        if simplex[0].1 <= best_point.1 {
+            best_point = simplex[0];
+        }
+        if (!improved && restart > 0) || evaluations.get() >= config.refine_evaluations {
+            break;
+        }
     }
-    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-    let best = simplex[0].0;
+    let best = best_point.0;
     let (distance, air_extinction) = f(&best);
     Refined {
         genes: to_params(&best),
