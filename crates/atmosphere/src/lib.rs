@@ -4,7 +4,9 @@
 //! The primary things provided by this crate are [`Sky`], the radiance behind each pixel, and
 //! [`through_air`], eq. 4: the cloud's radiance attenuated by uniform haze plus the haze's own
 //! in-scattered light, which the paper takes to be the sky's radiance. The [`photo`] module finds
-//! the cloud in a photograph and fills in the sky behind it.
+//! the cloud in a photograph and fills in the sky behind it: [`cloud_mask`] sorts its pixels into
+//! sky, cloud and neither, [`fill_sky`] fills a region smoothly from the pixels around it, and
+//! [`sky_from_photo`] returns the sky behind the cloud as a [`Sky::Image`].
 //!
 //! It is not for the cloud's own light transport (that is `cloudfit-integrator`) and it reads no
 //! files: images come in as plain pixel buffers.
@@ -29,6 +31,11 @@
 use glam::DVec3;
 
 pub mod photo;
+
+pub use photo::{
+    ClassCounts, CloudMask, MaskConfig, PhotoError, PixelClass, cloud_mask, fill_sky,
+    sky_from_photo,
+};
 
 /// The sky's linear RGB radiance behind each pixel (the paper's I_sky(p, lambda)).
 #[derive(Clone, Debug, PartialEq)]

@@ -1,0 +1,3 @@
+//! Integration tests of cloudfit-atmosphere.
+
+mod photo;
