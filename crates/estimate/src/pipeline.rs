@@ -223,6 +223,7 @@ pub fn run_estimate(
 
     let sky_image = stage.sky_image();
     let mut search_config = job.search.clone();
+    search_config.fit_sky_level = sky_from_photo;
     let mut compared_mask = work_mask.clone();
     if job.mask.is_none() {
         // An automatic mask holds what departs visibly from the sky, with holes filled; compare

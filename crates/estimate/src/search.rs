@@ -82,6 +82,9 @@ pub struct SearchConfig {
     /// The photo's cloud pixel count, with an automatic mask: the genetic search then compares
     /// that many of the render's densest pixels.
     pub photo_cloud_pixels: Option<usize>,
+    /// Let the refinement adjust each channel's sky level within 1.5 % (set when the sky is
+    /// read from the photo, whose 8-bit codes fix it only to within half a code).
+    pub fit_sky_level: bool,
     /// Largest number of objective evaluations of the refinement.
     pub refine_evaluations: usize,
     /// Plain binary genes as in the paper (otherwise Gray coding, whose neighbouring values are
@@ -131,6 +134,7 @@ impl SearchConfig {
             refine_evaluations: 300,
             visibility_threshold: None,
             photo_cloud_pixels: None,
+            fit_sky_level: false,
             paper_coding: false,
             evaluator: EvaluatorConfig::default(),
         }
@@ -599,13 +603,14 @@ fn refine(
             None => sky_per_cloud_pixel.iter().map(|s| s[c]).collect(),
         }
     };
-    let objective = crate::transport::TransportObjective::new(
+    let mut objective = crate::transport::TransportObjective::new(
         target,
         [pick(0), pick(1), pick(2)],
         sun_color,
         air_distance,
         config.air.max,
     );
+    objective.fit_sky_level = config.fit_sky_level;
     let evaluator = match &subset {
         Some(s) => Evaluator::with_subset(samples, s.clone(), config.evaluator),
         None => Evaluator::new(samples, config.evaluator),

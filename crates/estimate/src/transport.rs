@@ -64,6 +64,37 @@ pub struct TransportObjective {
     air_max: f64,
     /// Bin rounded codes instead of spreading each pixel over its two nearest codes.
     pub hard: bool,
+    /// Let each channel's sky level float by [`SKY_LEVEL_RANGE`] (for a sky read from an 8-bit
+    /// photo, known only to within half a code).
+    pub fit_sky_level: bool,
+}
+
+/// How far, relatively, [`TransportObjective::fit_sky_level`] lets the sky's level move.
+pub const SKY_LEVEL_RANGE: f64 = 0.015;
+
+/// Golden-section search for the minimum of `f` on `[lo, hi]` to width `tolerance`; returns the
+/// best point seen and its value.
+fn golden(mut lo: f64, mut hi: f64, tolerance: f64, mut f: impl FnMut(f64) -> f64) -> (f64, f64) {
+    let ratio = 0.5 * (5f64.sqrt() - 1.0);
+    let mut x1 = hi - ratio * (hi - lo);
+    let mut x2 = lo + ratio * (hi - lo);
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    while hi - lo > tolerance {
+        if f1 <= f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - ratio * (hi - lo);
+            f1 = f(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + ratio * (hi - lo);
+            f2 = f(x2);
+        }
+    }
+    if f1 <= f2 { (x1, f1) } else { (x2, f2) }
 }
 
 impl TransportObjective {
@@ -94,6 +125,7 @@ impl TransportObjective {
             air_distance,
             air_max,
             hard: true,
+            fit_sky_level: false,
         }
     }
 
@@ -109,6 +141,31 @@ impl TransportObjective {
         air_extinction: f64,
         scratch: &mut Vec<f32>,
     ) -> f64 {
+        self.channel_distance_scaled(
+            terms,
+            albedo,
+            ambient,
+            channel,
+            air_extinction,
+            1.0,
+            scratch,
+        )
+    }
+
+    /// [`TransportObjective::channel_distance`] with the sky's radiance multiplied by
+    /// `sky_scale`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn channel_distance_scaled(
+        &self,
+        terms: &CloudTerms,
+        albedo: f64,
+        ambient: f64,
+        channel: usize,
+        air_extinction: f64,
+        sky_scale: f64,
+        scratch: &mut Vec<f32>,
+    ) -> f64 {
+        let sky_scale = sky_scale as f32;
         let sky = &self.sky[channel];
         let sun = self.sun_color[channel] as f32;
         let (albedo, ambient) = (albedo as f32, ambient as f32);
@@ -116,6 +173,7 @@ impl TransportObjective {
         scratch.clear();
         scratch.resize(257, 0.0);
         for (i, &sky) in sky.iter().enumerate() {
+            let sky = sky * sky_scale;
             let cloud = sun * (albedo * terms.sun[i] + ambient * terms.ambient[i])
                 + sky * terms.transmittance[i];
             let linear = sky + (cloud - sky) * air;
@@ -143,7 +201,9 @@ impl TransportObjective {
     }
 
     /// The air extinction minimising one channel's distance: a scan in steps of 0.1 over
-    /// `[0, air_max]`, then golden-section search around the best step. Returns (air, distance).
+    /// `[0, air_max]`, then golden-section search around the best step; with
+    /// [`TransportObjective::fit_sky_level`], then alternately the sky's level and the air again.
+    /// Returns (air, distance).
     pub fn best_air(
         &self,
         terms: &CloudTerms,
@@ -152,40 +212,44 @@ impl TransportObjective {
         channel: usize,
         scratch: &mut Vec<f32>,
     ) -> (f64, f64) {
-        let mut f = |air: f64| self.channel_distance(terms, albedo, ambient, channel, air, scratch);
+        let mut f = |air: f64, sky_scale: f64| {
+            self.channel_distance_scaled(terms, albedo, ambient, channel, air, sky_scale, scratch)
+        };
         let step = 0.1;
         let n = (self.air_max / step).round() as usize;
         let mut best = (0.0, f64::INFINITY);
         for i in 0..=n {
             let air = (i as f64 * step).min(self.air_max);
-            let d = f(air);
+            let d = f(air, 1.0);
             if d < best.1 {
                 best = (air, d);
             }
         }
-        let (mut lo, mut hi) = ((best.0 - step).max(0.0), (best.0 + step).min(self.air_max));
-        let ratio = 0.5 * (5f64.sqrt() - 1.0);
-        let mut x1 = hi - ratio * (hi - lo);
-        let mut x2 = lo + ratio * (hi - lo);
-        let (mut f1, mut f2) = (f(x1), f(x2));
-        while hi - lo > 1e-6 {
-            if f1 <= f2 {
-                hi = x2;
-                x2 = x1;
-                f2 = f1;
-                x1 = hi - ratio * (hi - lo);
-                f1 = f(x1);
-            } else {
-                lo = x1;
-                x1 = x2;
-                f1 = f2;
-                x2 = lo + ratio * (hi - lo);
-                f2 = f(x2);
-            }
+        let bracket = |centre: f64, half: f64, lo: f64, hi: f64| {
+            ((centre - half).max(lo), (centre + half).min(hi))
+        };
+        let (lo, hi) = bracket(best.0, step, 0.0, self.air_max);
+        let (air, d) = golden(lo, hi, 1e-6, |air| f(air, 1.0));
+        if d < best.1 {
+            best = (air, d);
         }
-        for (x, d) in [(x1, f1), (x2, f2)] {
-            if d < best.1 {
-                best = (x, d);
+        if self.fit_sky_level {
+            // An 8-bit sky is known only to within half a code: let its level float by up to
+            // 1.5 % and keep what matches best.
+            let mut scale = 1.0;
+            for _ in 0..2 {
+                let (s, d) = golden(1.0 - SKY_LEVEL_RANGE, 1.0 + SKY_LEVEL_RANGE, 1e-6, |s| {
+                    f(best.0, s)
+                });
+                if d < best.1 {
+                    best.1 = d;
+                    scale = s;
+                }
+                let (lo, hi) = bracket(best.0, 0.05, 0.0, self.air_max);
+                let (air, d) = golden(lo, hi, 1e-6, |air| f(air, scale));
+                if d < best.1 {
+                    best = (air, d);
+                }
             }
         }
         best
