@@ -103,10 +103,10 @@ fn check_against_reference(sun_direction: DVec3, params: Params, sky: Sky) {
     println!("sun {sun_direction}: relative RMSE {rmse:.2e} over {cloud_pixels} cloud pixels");
     assert!(rmse < 0.005, "relative RMSE {rmse}");
     // Sky pixels are the sky.
-    for (i, (&cloud, r)) in image.cloud.iter().zip(&reference).enumerate() {
+    for ((&cloud, r), pixel) in image.cloud.iter().zip(&reference).zip(&image.pixels) {
         if !cloud {
-            for c in 0..3 {
-                assert!((f64::from(image.pixels[i][c]) - r[c]).abs() < 1e-4);
+            for (&value, &expected) in pixel.iter().zip(r) {
+                assert!((f64::from(value) - expected).abs() < 1e-4);
             }
         }
     }
