@@ -103,6 +103,9 @@ impl SearchConfig {
             air: AirSearch::PAPER,
             ga_pixels: 0,
             ga_metric: Metric::Similarity,
+            population: 100,
+            generations: 150,
+            stall_generations: 40,
             refine: false,
             paper_coding: true,
             ..Self::default_with_seed(seed)

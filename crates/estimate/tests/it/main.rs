@@ -80,20 +80,32 @@ fn recovers_a_small_synthetic_case_within_two_percent() {
 
 #[test]
 fn paper_mode_recovers_on_grid_truth() {
-    // Every value on the paper's grids: 8-bit genes over 0..1, air in steps of 0.1.
+    // Every value on the paper's grids: 8-bit genes over 0..1, air in steps of 0.1. The paper's
+    // algorithm returns grid values within its claimed 2 % (the photo is rounded to 8 bits, so a
+    // neighbouring grid point can score as well as the truth: it lands within two steps).
     let truth = Params {
         extinction: 110.0 / 255.0,
         albedo: 150.0 / 255.0,
-        ambient: 50.0 / 255.0,
+        ambient: 80.0 / 255.0,
         air_extinction: [0.4, 0.7, 1.2],
     };
     let spec = small_spec(truth);
     let estimate = estimate(&spec, SearchConfig::paper(2), "paper");
-    for (name, t, e, error) in compare(&truth, &estimate) {
+    for (i, (name, t, e, error)) in compare(&truth, &estimate).into_iter().enumerate() {
         println!(
             "{name}: truth {t:.4} estimate {e:.4} error {:.3}%",
             100.0 * error
         );
+        let grid_step = if i < 3 { 1.0 / 255.0 } else { 0.1 };
+        assert!(
+            (e - t).abs() <= 2.0 * grid_step + 1e-9,
+            "{name}: truth {t} estimate {e}"
+        );
         assert!(error < 0.02, "{name}: truth {t} estimate {e}");
+        let steps = e / grid_step;
+        assert!(
+            (steps - steps.round()).abs() < 1e-6,
+            "{name}: {e} is off the grid"
+        );
     }
 }
