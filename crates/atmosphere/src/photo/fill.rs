@@ -27,12 +27,12 @@ use rayon::prelude::*;
 use super::fit::{MAX_TERMS, PolyBasis, Sample, robust_fit};
 
 /// Most samples the trend is fitted to; the known pixels are sampled on a regular grid.
-const MAX_TREND_SAMPLES: usize = 65_536;
+const MAX_TREND_SAMPLES: usize = 8_192;
 /// CG stops when every channel's residual norm is below this fraction of its right-hand side's.
 const RELATIVE_TOLERANCE: f64 = 1e-10;
 /// CG stops when no value moves by more than this fraction of the largest known value (so the
-/// fill is good to about that fraction: 3e-5 of white, or 0.01 code values).
-const STEP_TOLERANCE: f32 = 3e-5;
+/// fill is good to about that fraction: 1e-4 of white, or 0.03 code values).
+const STEP_TOLERANCE: f32 = 1e-4;
 /// Most CG iterations (each one a V-cycle) on the finest level.
 const MAX_ITERATIONS: usize = 30;
 /// CG iterations on each coarser level of the full multigrid.
@@ -307,7 +307,7 @@ fn trend_samples(values: &[Rgb], width: usize, height: usize, unknown: &[bool]) 
         samples
     };
     let n_pixels = width * height;
-    let step = ((n_pixels as f64 / MAX_TREND_SAMPLES as f64).sqrt().floor() as usize).max(1);
+    let step = ((n_pixels as f64 / MAX_TREND_SAMPLES as f64).sqrt().ceil() as usize).max(1);
     let samples = collect(step);
     if step > 1 && samples.len() < 256 {
         collect(1)
@@ -985,34 +985,41 @@ fn solve_laplace(
 mod tests {
     use super::*;
 
-    /// Harmonic polynomials of the discrete 5-point Laplacian: `x^2 - y^2`, `x y` and
-    /// `x^3 - 3 x y^2` have an exactly zero discrete Laplacian, so the fill of an interior hole
-    /// must reproduce them.
+    /// An exactly harmonic function of the discrete 5-point Laplacian that no cubic trend
+    /// captures: `cosh(a x) cos(b y)` with `cosh(a) + cos(b) = 2`, so that the neighbours' sum is
+    /// `(2 cosh(a) + 2 cos(b)) u = 4 u`; one period of the cosine across `size`, plus a harmonic
+    /// polynomial. The fill of an interior hole must reproduce it.
     fn harmonic(x: usize, y: usize, size: usize) -> f32 {
-        let size = size as f64;
-        let (x, y) = (
-            (x as f64 - 0.4 * size) / size,
-            (y as f64 - 0.3 * size) / size,
-        );
-        (0.4 + 0.3 * (x * x - y * y) + 0.5 * (x * x * x - 3.0 * x * y * y) + 0.2 * x * y) as f32
+        let b = std::f64::consts::TAU / size as f64;
+        let a = (2.0 - b.cos()).acosh();
+        let (xc, yc) = (x as f64 - 0.4 * size as f64, y as f64 - 0.3 * size as f64);
+        let (xn, yn) = (xc / size as f64, yc / size as f64);
+        let wave = 0.05 * (a * xc).cosh() * (b * yc).cos();
+        (0.4 + wave + 0.3 * (xn * xn - yn * yn) + 0.2 * xn * yn) as f32
     }
 
-    fn fill_ellipse(width: usize, height: usize, rx: f64, ry: f64) -> (f32, FillReport) {
+    /// Solves for an ellipse-shaped hole in `harmonic` (the multigrid alone, no trend): the
+    /// largest error and the CG iterations on the finest level.
+    fn solve_ellipse(width: usize, height: usize, rx: f64, ry: f64) -> (f32, FillReport) {
         let mut values = vec![[0.0_f32; 3]; width * height];
-        let mut unknown = vec![false; width * height];
+        let mut fixed = vec![true; width * height];
         for y in 0..height {
             for x in 0..width {
                 let p = y * width + x;
                 values[p] = [harmonic(x, y, width), 0.5 * harmonic(y, x, width), 0.3];
                 let dx = (x as f64 - 0.5 * width as f64) / rx;
                 let dy = (y as f64 - 0.5 * height as f64) / ry;
-                unknown[p] = dx * dx + dy * dy < 1.0;
+                fixed[p] = dx * dx + dy * dy >= 1.0;
             }
         }
-        let start = std::time::Instant::now();
-        let (filled, report) = harmonic_fill(&values, width, height, &unknown, false, true);
-        println!("harmonic_fill {width} x {height}: {:?}", start.elapsed());
-        let error = filled
+        let mut solution = values.clone();
+        for (value, &f) in solution.iter_mut().zip(&fixed) {
+            if !f {
+                *value = [0.0; 3];
+            }
+        }
+        let report = solve_laplace(&mut solution, &fixed, width, height, 1e-6);
+        let error = solution
             .iter()
             .zip(&values)
             .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0_f32, f32::max))
@@ -1021,9 +1028,9 @@ mod tests {
     }
 
     #[test]
-    fn harmonic_polynomials_are_reproduced_in_big_holes() {
+    fn discrete_harmonic_functions_are_reproduced_in_big_holes() {
         for (width, height, rx, ry) in [(96, 64, 40.0, 25.0), (400, 300, 190.0, 140.0)] {
-            let (error, report) = fill_ellipse(width, height, rx, ry);
+            let (error, report) = solve_ellipse(width, height, rx, ry);
             assert!(
                 error < 2e-5,
                 "{width} x {height}: error {error:e}, {report:?}"
@@ -1032,10 +1039,63 @@ mod tests {
         }
     }
 
+    /// Over-relaxed Gauss-Seidel run to convergence: the reference solution of a small problem
+    /// (one channel), with the same reflecting border.
+    fn reference(values: &[Rgb], fixed: &[bool], width: usize, height: usize) -> Vec<f64> {
+        let mut u: Vec<f64> = values
+            .iter()
+            .zip(fixed)
+            .map(|(v, &f)| if f { f64::from(v[0]) } else { 0.0 })
+            .collect();
+        for _ in 0..20_000 {
+            for y in 0..height {
+                for x in 0..width {
+                    let p = y * width + x;
+                    if fixed[p] {
+                        continue;
+                    }
+                    let (mut sum, mut count) = (0.0, 0.0);
+                    for (inside, q) in [
+                        (x > 0, p.wrapping_sub(1)),
+                        (x + 1 < width, p + 1),
+                        (y > 0, p.wrapping_sub(width)),
+                        (y + 1 < height, p + width),
+                    ] {
+                        if inside {
+                            sum += u[q];
+                            count += 1.0;
+                        }
+                    }
+                    u[p] += 1.9 * (sum / count - u[p]);
+                }
+            }
+        }
+        u
+    }
+
     #[test]
-    fn debug_timing() {
-        let t = std::time::Instant::now();
-        let (error, report) = fill_ellipse(2560, 1600, 1000.0, 700.0);
-        println!("2560x1600: {:?} error {error:e} {report:?}", t.elapsed());
+    fn multigrid_matches_converged_gauss_seidel_with_the_region_on_the_border() {
+        let (width, height) = (70, 50);
+        let mut values = vec![[0.0_f32; 3]; width * height];
+        let mut fixed = vec![true; width * height];
+        for y in 0..height {
+            for x in 0..width {
+                let p = y * width + x;
+                // Not harmonic, and a region that reaches the right and bottom borders.
+                let v = ((x as f32 * 0.13).sin() + (y as f32 * 0.07).cos() * 0.5) * 0.1 + 0.5;
+                values[p] = [v, 0.5 * v, 0.25];
+                let (dx, dy) = (x as f32 - 45.0, y as f32 - 22.0);
+                fixed[p] = !(dx * dx / 600.0 + dy * dy / 200.0 < 1.0 || (x > 60 && y > 30));
+            }
+        }
+        let expected = reference(&values, &fixed, width, height);
+        let mut solution = values.clone();
+        let report = solve_laplace(&mut solution, &fixed, width, height, 1e-7);
+        let error = solution
+            .iter()
+            .zip(&expected)
+            .map(|(a, b)| (f64::from(a[0]) - b).abs())
+            .fold(0.0, f64::max);
+        assert!(error < 2e-6, "error {error:e} after {report:?}");
     }
 }

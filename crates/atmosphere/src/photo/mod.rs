@@ -47,9 +47,10 @@
 //!    between white, grey or black and the sky's colour); else it is other (a kite, a bird).
 //! 5. Clean-up: cloud specks smaller than [`MaskConfig::min_cloud_pixels`] become sky; sky holes
 //!    enclosed by cloud and smaller than [`MaskConfig::max_hole_pixels`] become cloud.
-//! 6. Steps 3 to 5 repeat until fewer than 0.02 % of the usable pixels change class, at most
+//! 6. Steps 3 to 5 repeat until fewer than 0.1 % of the usable pixels change class, at most
 //!    [`MaskConfig::max_iterations`] times. A photo over 400 000 pixels goes through them
-//!    reduced by a power of two (box means), then through two rounds at full size.
+//!    reduced by a power of two (box means), then through one round at full size (with the
+//!    reduced rounds' model error).
 //! 7. Overcast (if [`MaskConfig::allow_overcast`]): when the least colourful quarter of the
 //!    cloud has at least 0.65 times the chroma of the median sky pixel, what passes for sky is
 //!    only the darker part of a cloud deck, and every sky pixel becomes cloud.

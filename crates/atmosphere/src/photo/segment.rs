@@ -10,12 +10,12 @@ use super::{MaskConfig, PixelClass};
 /// A photo bigger than this goes through the rounds reduced by a power of two ...
 const MAX_ROUND_PIXELS: usize = 400_000;
 /// ... and then through this many rounds at full size.
-const FULL_SIZE_ROUNDS: usize = 2;
+const FULL_SIZE_ROUNDS: usize = 1;
 /// A photo is overcast when the chroma of its cloud's least colourful quarter is at least this
 /// fraction of its sky's median chroma.
 const OVERCAST_CHROMA_RATIO: f32 = 0.65;
 /// The rounds stop when fewer than this fraction of the usable pixels change class.
-const SETTLED_FRACTION: f64 = 2e-4;
+const SETTLED_FRACTION: f64 = 1e-3;
 /// Cross-validation of the sky model: side, in cells, of the blocks left out ...
 const HOLDOUT_BLOCK: usize = 4;
 /// ... and the fewest cells left out for the cross-validation to count.
@@ -79,30 +79,39 @@ impl<'a> Photo<'a> {
         )
     }
 
-    /// The sky model (a coarse image, one colour in code values per cell) at pixel `(x, y)`:
-    /// bilinear between cell centres, clamped at the border.
-    #[inline]
-    fn model_at(&self, model: &[[f32; 3]], x: usize, y: usize) -> [f32; 3] {
+    /// The bilinear interpolation taps between cell centres along one axis, for every pixel
+    /// index: the two cells and the weight of the second, clamped at the border.
+    fn taps(&self, len: usize, cells: usize) -> Vec<(usize, usize, f32)> {
         let inv_cell = 1.0 / self.cell as f32;
-        let along = |i: usize, n: usize| -> (usize, usize, f32) {
-            let f = ((i as f32 + 0.5) * inv_cell - 0.5).clamp(0.0, (n - 1) as f32);
-            let i0 = f.floor() as usize;
-            (i0, (i0 + 1).min(n - 1), f - i0 as f32)
-        };
-        let (x0, x1, tx) = along(x, self.cells_x);
-        let (y0, y1, ty) = along(y, self.cells_y);
+        (0..len)
+            .map(|i| {
+                let f = ((i as f32 + 0.5) * inv_cell - 0.5).clamp(0.0, (cells - 1) as f32);
+                let i0 = f.floor() as usize;
+                (i0, (i0 + 1).min(cells - 1), f - i0 as f32)
+            })
+            .collect()
+    }
+
+    /// The sky model (a coarse image, one colour in code values per cell) at every pixel of a
+    /// row whose vertical tap is `tap_y`, bilinear between cell centres, written to `out`.
+    fn model_row(
+        &self,
+        model: &[[f32; 3]],
+        taps_x: &[(usize, usize, f32)],
+        tap_y: (usize, usize, f32),
+        out: &mut [[f32; 3]],
+    ) {
         let w = self.cells_x;
-        let (a, b, c, d) = (
-            model[y0 * w + x0],
-            model[y0 * w + x1],
-            model[y1 * w + x0],
-            model[y1 * w + x1],
-        );
-        [0, 1, 2].map(|k| {
-            let top = a[k] + (b[k] - a[k]) * tx;
-            let bottom = c[k] + (d[k] - c[k]) * tx;
-            top + (bottom - top) * ty
-        })
+        let (y0, y1, ty) = tap_y;
+        let (upper, lower) = (&model[y0 * w..(y0 + 1) * w], &model[y1 * w..(y1 + 1) * w]);
+        for (value, &(x0, x1, tx)) in out.iter_mut().zip(taps_x) {
+            let (a, b, c, d) = (upper[x0], upper[x1], lower[x0], lower[x1]);
+            *value = [0, 1, 2].map(|k| {
+                let top = a[k] + (b[k] - a[k]) * tx;
+                let bottom = c[k] + (d[k] - c[k]) * tx;
+                top + (bottom - top) * ty
+            });
+        }
     }
 }
 
@@ -405,7 +414,13 @@ fn cell_means(photo: &Photo, select: &[bool]) -> (Vec<[f32; 3]>, Vec<f32>) {
 /// plane (right for a gradient) and without (right beyond a kink, such as the horizon, where
 /// the sky stays the same), and each cell takes the one closer to its own mean colour. None
 /// when no cell holds any sky.
-fn local_model(photo: &Photo, sky: &[bool], cloud: &[bool], usable: &[bool]) -> Option<SkyModel> {
+fn local_model(
+    photo: &Photo,
+    sky: &[bool],
+    cloud: &[bool],
+    usable: &[bool],
+    known_error: Option<[f32; 3]>,
+) -> Option<SkyModel> {
     let (cells_x, cells_y) = (photo.cells_x, photo.cells_y);
     let (means, fractions) = cell_means(photo, sky);
     let (_, cloud_fractions) = cell_means(photo, cloud);
@@ -444,7 +459,7 @@ fn local_model(photo: &Photo, sky: &[bool], cloud: &[bool], usable: &[bool]) -> 
                 }
             })
             .collect();
-        let sigma = model_error(photo, &means, &unknown);
+        let sigma = known_error.unwrap_or_else(|| model_error(photo, &means, &unknown));
         return Some(SkyModel {
             colours: model,
             sigma,
@@ -502,37 +517,50 @@ fn departures(
 ) -> Vec<bool> {
     let (model_sigma, model) = (model.sigma, &model.colours[..]);
     let (width, height) = (photo.width, photo.height);
-    // Residuals, code minus model, of the usable pixels.
+    // Residuals, code minus model, of the usable pixels (zero elsewhere).
+    let (taps_x, taps_y) = (
+        photo.taps(width, photo.cells_x),
+        photo.taps(height, photo.cells_y),
+    );
     let mut residual = vec![[0.0_f32; 3]; width * height];
     residual
         .par_chunks_mut(width)
         .enumerate()
         .for_each(|(y, row)| {
+            photo.model_row(model, &taps_x, taps_y[y], row);
             for (x, r) in row.iter_mut().enumerate() {
                 let p = y * width + x;
-                if usable[p] {
-                    let m = photo.model_at(model, x, y);
-                    let c = as_f32(photo.codes[p]);
-                    *r = [0, 1, 2].map(|k| c[k] - m[k]);
-                }
+                let c = as_f32(photo.codes[p]);
+                *r = if usable[p] {
+                    [c[0] - r[0], c[1] - r[1], c[2] - r[2]]
+                } else {
+                    [0.0; 3]
+                };
             }
         });
     // The 3 x 3 mean residual over usable pixels.
-    let smoothed_at = |x: usize, y: usize| -> [f32; 3] {
-        let (mut sum, mut n) = ([0.0_f32; 3], 0.0_f32);
-        for ny in y.saturating_sub(1)..(y + 2).min(height) {
-            for nx in x.saturating_sub(1)..(x + 2).min(width) {
-                let q = ny * width + nx;
-                if usable[q] {
-                    for k in 0..3 {
-                        sum[k] += residual[q][k];
+    let mut smoothed = vec![[0.0_f32; 3]; width * height];
+    smoothed
+        .par_chunks_mut(width)
+        .enumerate()
+        .for_each(|(y, row)| {
+            let rows = y.saturating_sub(1)..(y + 2).min(height);
+            for (x, out) in row.iter_mut().enumerate() {
+                let (mut sum, mut n) = ([0.0_f32; 3], 0.0_f32);
+                for ny in rows.clone() {
+                    for nx in x.saturating_sub(1)..(x + 2).min(width) {
+                        let q = ny * width + nx;
+                        if usable[q] {
+                            let r = residual[q];
+                            sum = [sum[0] + r[0], sum[1] + r[1], sum[2] + r[2]];
+                            n += 1.0;
+                        }
                     }
-                    n += 1.0;
                 }
+                let inv = 1.0 / n.max(1.0);
+                *out = [sum[0] * inv, sum[1] * inv, sum[2] * inv];
             }
-        }
-        sum.map(|s| s / n.max(1.0))
-    };
+        });
     // Robust sigmas of both residuals over the sky: 1.4826 x the median absolute residual.
     let n_bins = (HISTOGRAM_RANGE * BINS_PER_CODE) as usize + 1;
     let bin = |r: f32| ((r.abs() * BINS_PER_CODE) as usize).min(n_bins - 1);
@@ -541,15 +569,12 @@ fn departures(
         .fold(
             || vec![0_u64; 6 * n_bins],
             |mut h, y| {
-                for x in 0..width {
-                    let p = y * width + x;
-                    if !sky[p] {
-                        continue;
-                    }
-                    let s = smoothed_at(x, y);
-                    for k in 0..3 {
-                        h[k * n_bins + bin(residual[p][k])] += 1;
-                        h[(3 + k) * n_bins + bin(s[k])] += 1;
+                for p in y * width..(y + 1) * width {
+                    if sky[p] {
+                        for k in 0..3 {
+                            h[k * n_bins + bin(residual[p][k])] += 1;
+                            h[(3 + k) * n_bins + bin(smoothed[p][k])] += 1;
+                        }
                     }
                 }
                 h
@@ -567,10 +592,10 @@ fn departures(
         .collect();
     // The model's own error adds to the noise. The cross-validation compared cell means, whose
     // noise (the pixels' over the square root of the cell's pixel count) the residuals above
-    // already hold: only the rest is the model's.
+    // already hold: only the rest is the model's. It counts up to a cap: a sky the model
+    // predicts worse than that (a sunset's glow) must not widen the test so far that the clouds
+    // in it pass for sky.
     let cell_noise = |k: usize| sigma[k] / photo.cell as f32;
-    // It counts up to a cap: a sky the model predicts worse than that (a sunset's glow) must
-    // not widen the test so far that the clouds in it pass for sky.
     let model_only: [f32; 3] = [0, 1, 2].map(|k| {
         (model_sigma[k].powi(2) - cell_noise(k).powi(2))
             .max(0.0)
@@ -589,12 +614,11 @@ fn departures(
         .for_each(|(y, row)| {
             for (x, d) in row.iter_mut().enumerate() {
                 let p = y * width + x;
-                if !usable[p] {
-                    continue;
+                if usable[p] {
+                    let (r, s) = (residual[p], smoothed[p]);
+                    *d = (0..3)
+                        .any(|k| r[k].abs() > pixel_limit[k] || s[k].abs() > smoothed_limit[k]);
                 }
-                let r = residual[p];
-                let s = smoothed_at(x, y);
-                *d = (0..3).any(|k| r[k].abs() > pixel_limit[k] || s[k].abs() > smoothed_limit[k]);
             }
         });
     departing
@@ -610,10 +634,16 @@ fn split_departures(
     config: &MaskConfig,
 ) {
     let width = photo.width;
+    let (taps_x, taps_y) = (
+        photo.taps(width, photo.cells_x),
+        photo.taps(photo.height, photo.cells_y),
+    );
     classes
         .par_chunks_mut(width)
         .enumerate()
         .for_each(|(y, row)| {
+            let mut sky_row = vec![[0.0_f32; 3]; width];
+            photo.model_row(model, &taps_x, taps_y[y], &mut sky_row);
             for (x, class) in row.iter_mut().enumerate() {
                 let p = y * width + x;
                 if *class == PixelClass::Other {
@@ -623,8 +653,8 @@ fn split_departures(
                     PixelClass::Sky
                 } else {
                     let c = as_f32(photo.codes[p]);
-                    let sky_chroma = chroma(photo.model_at(model, x, y));
-                    if chroma(c) <= sky_chroma + config.chroma_margin && !looks_like_vegetation(c) {
+                    let cloud_like = chroma(c) <= chroma(sky_row[x]) + config.chroma_margin;
+                    if cloud_like && !looks_like_vegetation(c) {
                         PixelClass::Cloud
                     } else {
                         PixelClass::Other
@@ -653,14 +683,17 @@ fn clean_up(classes: &mut [PixelClass], width: usize, height: usize, config: &Ma
 }
 
 /// Rounds of the local sky model from the sky guess `sky`, at most `max_rounds`, until the
-/// classes settle; `other` pixels stay other. Returns the classes (before the final growth).
+/// classes settle; `other` pixels stay other. The model's error is cross-validated each round,
+/// unless `known_error` gives it. Returns the classes (before the final growth) and the last
+/// model error.
 fn rounds(
     photo: &Photo,
     other: &[bool],
     mut sky: Vec<bool>,
     max_rounds: usize,
+    known_error: Option<[f32; 3]>,
     config: &MaskConfig,
-) -> Vec<PixelClass> {
+) -> (Vec<PixelClass>, [f32; 3]) {
     let (width, height) = (photo.width, photo.height);
     let usable: Vec<bool> = other.iter().map(|o| !o).collect();
     let n_usable = usable.iter().filter(|&&u| u).count();
@@ -676,16 +709,18 @@ fn rounds(
         .collect();
     // Before the first round, everything usable that is not sky counts as cloud.
     let mut cloud: Vec<bool> = sky.iter().zip(&usable).map(|(&s, &u)| u && !s).collect();
+    let mut model_error = known_error.unwrap_or_default();
     for _ in 0..max_rounds {
-        let Some(model) = local_model(photo, &sky, &cloud, &usable) else {
+        let Some(model) = local_model(photo, &sky, &cloud, &usable, known_error) else {
             // No sky at all: the usable part is overcast.
             for (class, &u) in classes.iter_mut().zip(&usable) {
                 if u {
                     *class = PixelClass::Cloud;
                 }
             }
-            return classes;
+            return (classes, model_error);
         };
+        model_error = model.sigma;
         for (class, &o) in classes.iter_mut().zip(other) {
             *class = if o {
                 PixelClass::Other
@@ -704,7 +739,7 @@ fn rounds(
             break;
         }
     }
-    classes
+    (classes, model_error)
 }
 
 /// A photo reduced by `factor` (box means of the codes, rounded) and its `other` mask (a reduced
@@ -757,14 +792,14 @@ pub(crate) fn segment(
         return vec![PixelClass::Other; width * height];
     }
     // The colour guess, then rounds of the local model until the classes settle. A big photo
-    // goes through its rounds reduced, and then through a few at full size to place the edges.
+    // goes through its rounds reduced, and then through one at full size to place the edges.
     let mut factor = 1;
     while (width / factor) * (height / factor) > MAX_ROUND_PIXELS {
         factor *= 2;
     }
     let mut classes = if factor == 1 {
         let sky = chromatic_pixels(&photo, &usable);
-        rounds(&photo, &other, sky, config.max_iterations, config)
+        rounds(&photo, &other, sky, config.max_iterations, None, config).0
     } else {
         let (small_codes, small_other, small_width, small_height) = reduce(&photo, &other, factor);
         let small = Photo::new(&small_codes, small_width, small_height, cell);
@@ -776,11 +811,12 @@ pub(crate) fn segment(
             ..config.clone()
         };
         let sky = chromatic_pixels(&small, &small_usable);
-        let small_classes = rounds(
+        let (small_classes, model_error) = rounds(
             &small,
             &small_other,
             sky,
             config.max_iterations,
+            None,
             &small_config,
         );
         let sky: Vec<bool> = (0..width * height)
@@ -790,7 +826,17 @@ pub(crate) fn segment(
                     && small_classes[(y / factor) * small_width + x / factor] == PixelClass::Sky
             })
             .collect();
-        rounds(&photo, &other, sky, FULL_SIZE_ROUNDS, config)
+        // The reduced rounds' model error stands in for the full size's: it is measured a few
+        // times farther out, so it errs on the wide side, and it saves a fill.
+        rounds(
+            &photo,
+            &other,
+            sky,
+            FULL_SIZE_ROUNDS,
+            Some(model_error),
+            config,
+        )
+        .0
     };
     // An overcast photo: what passes for sky is no more colourful than the cloud.
     if config.allow_overcast && is_overcast(&photo, &classes) {
