@@ -187,8 +187,8 @@ impl CloudMask {
 #[derive(Clone, Debug, PartialEq)]
 pub struct MaskConfig {
     /// `k`: a pixel departs from the sky model when a channel's residual exceeds `k` robust
-    /// standard deviations of the sky's residuals. Default 4.5 (about 1 in 50 000 noise pixels
-    /// a channel passes, and the clean-up removes them). Must be finite and `>= 0`.
+    /// standard deviations of the sky's residuals. Default 4.5 (about 1 in 150 000 noise
+    /// pixels a channel passes, and the clean-up removes them). Must be finite and `>= 0`.
     pub noise_sigmas: f32,
     /// The floor of the departure threshold, in code values: the whole threshold on a
     /// noise-free photo. Default 1.5, so that a pixel 2 codes off a clean sky is cloud while
@@ -403,7 +403,7 @@ pub fn cloud_mask(
 }
 
 /// The sky behind a region: `linear` with every pixel of `fill_region` replaced by the harmonic
-/// fill from the pixels outside it, plus a robust plane (see the [module docs](self)). Pixels
+/// fill from the pixels outside it, added to a robust trend (see the [module docs](self)). Pixels
 /// outside the region are returned unchanged; filled values are clamped at 0.
 ///
 /// The fill reproduces a sky linear in the pixel coordinates, a constant one included, to f32

@@ -72,26 +72,35 @@ pub(crate) fn components(
     (labels, sizes)
 }
 
-/// Clears the 8-connected components of `mask` smaller than `min_size` pixels; returns how many
-/// pixels were cleared.
-pub(crate) fn remove_specks(
-    mask: &mut [bool],
+/// The 8-connected components of `mask` smaller than `min_size` pixels: a label per pixel
+/// (0 outside them, else `1..=count`).
+pub(crate) struct SmallComponents {
+    pub labels: Vec<u32>,
+    pub count: usize,
+}
+
+pub(crate) fn small_components(
+    mask: &[bool],
     width: usize,
     height: usize,
     min_size: usize,
-) -> usize {
-    if min_size <= 1 {
-        return 0;
-    }
-    let (labels, sizes) = components(mask, width, height, Connectivity::Eight);
-    let mut cleared = 0;
-    for (m, &label) in mask.iter_mut().zip(&labels) {
-        if label != 0 && sizes[label as usize - 1] < min_size {
-            *m = false;
-            cleared += 1;
+) -> SmallComponents {
+    let (mut labels, sizes) = components(mask, width, height, Connectivity::Eight);
+    // Renumber the small components 1..=count and clear the others.
+    let mut renumbered = vec![0_u32; sizes.len()];
+    let mut count = 0;
+    for (new, &size) in renumbered.iter_mut().zip(&sizes) {
+        if size < min_size {
+            count += 1;
+            *new = count as u32;
         }
     }
-    cleared
+    for label in labels.iter_mut() {
+        if *label != 0 {
+            *label = renumbered[*label as usize - 1];
+        }
+    }
+    SmallComponents { labels, count }
 }
 
 /// The holes of `enclosing`: 4-connected components of `candidate` pixels smaller than `max_size`
@@ -180,11 +189,14 @@ mod tests {
     }
 
     #[test]
-    fn specks_go_and_big_parts_stay() {
-        let (mut mask, w, h) = parse(&["#.....", "...##.", "...##.", "......"]);
-        let cleared = remove_specks(&mut mask, w, h, 2);
-        assert_eq!(cleared, 1);
-        assert_eq!(mask.iter().filter(|&&m| m).count(), 4);
+    fn small_components_are_found_and_big_ones_left() {
+        let (mask, w, h) = parse(&["#....#", "...##.", "...##.", "#....."]);
+        let small = small_components(&mask, w, h, 3);
+        assert_eq!(small.count, 2);
+        assert!(small.labels[0] != 0 && small.labels[3 * w] != 0);
+        // The corner pixel joins the square diagonally: a component of 5.
+        assert_eq!(small.labels[5], 0);
+        assert_eq!(small.labels[w + 3], 0);
     }
 
     #[test]

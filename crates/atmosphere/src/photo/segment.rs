@@ -3,7 +3,7 @@
 use rayon::prelude::*;
 
 use super::fill::harmonic_fill;
-use super::morph::{dilate, remove_specks, small_holes};
+use super::morph::{dilate, small_components, small_holes};
 use super::srgb::decode_table;
 use super::{MaskConfig, PixelClass};
 
@@ -638,12 +638,10 @@ fn split_departures(
         photo.taps(width, photo.cells_x),
         photo.taps(photo.height, photo.cells_y),
     );
-    classes
-        .par_chunks_mut(width)
-        .enumerate()
-        .for_each(|(y, row)| {
-            let mut sky_row = vec![[0.0_f32; 3]; width];
-            photo.model_row(model, &taps_x, taps_y[y], &mut sky_row);
+    classes.par_chunks_mut(width).enumerate().for_each_init(
+        || vec![[0.0_f32; 3]; width],
+        |sky_row, (y, row)| {
+            photo.model_row(model, &taps_x, taps_y[y], sky_row);
             for (x, class) in row.iter_mut().enumerate() {
                 let p = y * width + x;
                 if *class == PixelClass::Other {
@@ -661,18 +659,37 @@ fn split_departures(
                     }
                 };
             }
-        });
+        },
+    );
 }
 
-/// Removes cloud specks (they become sky) and fills small sky holes in the cloud.
+/// Removes cloud specks and fills small sky holes in the cloud. A speck becomes sky, or other
+/// when it touches other (the rim of a kite is part of the kite, not a bit of sky).
 fn clean_up(classes: &mut [PixelClass], width: usize, height: usize, config: &MaskConfig) {
-    let mut cloud: Vec<bool> = classes.iter().map(|&c| c == PixelClass::Cloud).collect();
-    remove_specks(&mut cloud, width, height, config.min_cloud_pixels);
-    for (class, &c) in classes.iter_mut().zip(&cloud) {
-        if *class == PixelClass::Cloud && !c {
-            *class = PixelClass::Sky;
+    let cloud: Vec<bool> = classes.iter().map(|&c| c == PixelClass::Cloud).collect();
+    let specks = small_components(&cloud, width, height, config.min_cloud_pixels);
+    // A speck's new class: other if any of its pixels has an other neighbour.
+    let mut touches_other = vec![false; specks.count];
+    for (p, &label) in specks.labels.iter().enumerate() {
+        if label != 0 && !touches_other[label as usize - 1] {
+            let (x, y) = (p % width, p / width);
+            let near = |q: usize| classes[q] == PixelClass::Other;
+            touches_other[label as usize - 1] = (x > 0 && near(p - 1))
+                || (x + 1 < width && near(p + 1))
+                || (y > 0 && near(p - width))
+                || (y + 1 < height && near(p + width));
         }
     }
+    for (class, &label) in classes.iter_mut().zip(&specks.labels) {
+        if label != 0 {
+            *class = if touches_other[label as usize - 1] {
+                PixelClass::Other
+            } else {
+                PixelClass::Sky
+            };
+        }
+    }
+    let cloud: Vec<bool> = classes.iter().map(|&c| c == PixelClass::Cloud).collect();
     let sky: Vec<bool> = classes.iter().map(|&c| c == PixelClass::Sky).collect();
     let holes = small_holes(&sky, &cloud, width, height, config.max_hole_pixels);
     for (class, &hole) in classes.iter_mut().zip(&holes) {
