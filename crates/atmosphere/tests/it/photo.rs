@@ -899,10 +899,14 @@ mod properties {
     use proptest::prelude::*;
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(48))]
+        #![proptest_config(ProptestConfig {
+            failure_persistence: None,
+            ..ProptestConfig::with_cases(48)
+        })]
 
         /// Any sky linear in the pixel coordinates comes back from any fill region that leaves
-        /// some sky: inside, the harmonic part has nothing to add to the plane.
+        /// sky enough to fix the plane (three corners, at least): the trend is that plane, and
+        /// the harmonic part has nothing to add to it.
         #[test]
         fn fill_reproduces_linear_skies(
             width in 3_usize..40,
@@ -915,7 +919,9 @@ mod properties {
         ) {
             let mut rng = ChaCha8Rng::seed_from_u64(region_seed);
             let mut region: Vec<bool> = (0..width * height).map(|_| rng.random_bool(density)).collect();
-            region[rng.random_range(0..width * height)] = false;
+            for corner in [0, width - 1, (height - 1) * width] {
+                region[corner] = false;
+            }
             let sky: Vec<[f32; 3]> = (0..width * height)
                 .map(|p| {
                     let (x, y) = ((p % width) as f32, (p / width) as f32);
