@@ -122,7 +122,7 @@ type MaskAndSky = (Vec<bool>, Option<Vec<[f32; 3]>>);
 fn photo_mask_and_sky(
     photo: &Photo,
     photo_path: &Path,
-    mask_path: Option<&Path>,
+    given_mask: Option<Vec<bool>>,
     need_sky: bool,
 ) -> Result<MaskAndSky, EstimateError> {
     let (w, h) = (photo.width, photo.height);
@@ -130,11 +130,8 @@ fn photo_mask_and_sky(
         path: photo_path.display().to_string(),
         source,
     };
-    let (cloud, fill_region) = match mask_path {
-        Some(path) => {
-            let mask = cloudfit_scene::load_mask(path, w, h).map_err(scene_error)?;
-            (mask.clone(), mask)
-        }
+    let (cloud, fill_region) = match given_mask {
+        Some(mask) => (mask.clone(), mask),
         None => {
             // The sky is filled behind the grown mask (faint edges included); the histogram
             // compares the pixels that visibly depart from the sky, without growth.
@@ -190,11 +187,26 @@ pub fn run_estimate(
     // The working image.
     let t = Instant::now();
     let sky_from_photo = matches!(scene.sky, SkySpec::Photo);
-    let (full_mask, full_sky) =
-        photo_mask_and_sky(&photo, &job.photo, job.mask.as_deref(), sky_from_photo)?;
+    // The photo's cloud and sky are found at the working size (the sky is smooth, the mask only
+    // feeds histograms) and scaled up for the full-size outputs.
     let work_photo = photo.resized(job.max_size.max(16));
     let (w, h) = (work_photo.width, work_photo.height);
-    let work_mask = cloudfit_scene::resize_mask(&full_mask, full_w, full_h, w, h);
+    let given_mask = match &job.mask {
+        Some(path) => Some(cloudfit_scene::load_mask(path, full_w, full_h).map_err(scene_error)?),
+        None => None,
+    };
+    let (work_mask, work_sky_radiance) = photo_mask_and_sky(
+        &work_photo,
+        &job.photo,
+        given_mask
+            .as_ref()
+            .map(|m| cloudfit_scene::resize_mask(m, full_w, full_h, w, h)),
+        sky_from_photo,
+    )?;
+    let full_mask = given_mask.unwrap_or_else(|| upscale_nearest(&work_mask, w, h, full_w, full_h));
+    let full_sky = work_sky_radiance
+        .as_ref()
+        .map(|sky| upscale_bilinear(sky, w, h, full_w, full_h));
     let photo_cloud_pixels = work_mask.iter().filter(|&&m| m).count();
     if photo_cloud_pixels == 0 {
         return Err(EstimateError::Input(format!(
@@ -202,11 +214,11 @@ pub fn run_estimate(
             job.mask.as_deref().unwrap_or(&job.photo).display()
         )));
     }
-    let work_sky = match &full_sky {
-        Some(sky) => Sky::Image {
+    let work_sky = match work_sky_radiance {
+        Some(radiance) => Sky::Image {
             width: w,
             height: h,
-            radiance: resize_linear(sky, full_w, full_h, w, h),
+            radiance,
         },
         None => scene.sky.to_sky().unwrap_or(Sky::Constant([0.0; 3])),
     };
@@ -443,8 +455,30 @@ fn target_histograms(
     Ok([channel(0)?, channel(1)?, channel(2)?])
 }
 
-/// Area-average downscale of a linear image.
-fn resize_linear(
+/// Nearest-neighbour resampling of a mask to another size.
+fn upscale_nearest(
+    mask: &[bool],
+    width: usize,
+    height: usize,
+    new_width: usize,
+    new_height: usize,
+) -> Vec<bool> {
+    if (width, height) == (new_width, new_height) {
+        return mask.to_vec();
+    }
+    let mut out = Vec::with_capacity(new_width * new_height);
+    for y in 0..new_height {
+        let sy = (y * height / new_height).min(height - 1);
+        for x in 0..new_width {
+            let sx = (x * width / new_width).min(width - 1);
+            out.push(mask[sy * width + sx]);
+        }
+    }
+    out
+}
+
+/// Bilinear resampling of a linear image to another size (pixel centres aligned).
+fn upscale_bilinear(
     pixels: &[[f32; 3]],
     width: usize,
     height: usize,
@@ -454,23 +488,23 @@ fn resize_linear(
     if (width, height) == (new_width, new_height) {
         return pixels.to_vec();
     }
-    let mut out = vec![[0.0f32; 3]; new_width * new_height];
-    for (ny, row) in out.chunks_mut(new_width).enumerate() {
-        let y0 = ny * height / new_height;
-        let y1 = ((ny + 1) * height / new_height).max(y0 + 1).min(height);
-        for (nx, value) in row.iter_mut().enumerate() {
-            let x0 = nx * width / new_width;
-            let x1 = ((nx + 1) * width / new_width).max(x0 + 1).min(width);
-            let mut sum = [0.0f64; 3];
-            for y in y0..y1 {
-                for x in x0..x1 {
-                    for c in 0..3 {
-                        sum[c] += f64::from(pixels[y * width + x][c]);
-                    }
-                }
-            }
-            let n = ((y1 - y0) * (x1 - x0)) as f64;
-            *value = sum.map(|s| (s / n) as f32);
+    let source = |new: usize, old: usize, i: usize| -> (usize, usize, f32) {
+        let x = ((i as f64 + 0.5) * old as f64 / new as f64 - 0.5).clamp(0.0, (old - 1) as f64);
+        let x0 = x.floor() as usize;
+        (x0, (x0 + 1).min(old - 1), (x - x0 as f64) as f32)
+    };
+    let mut out = Vec::with_capacity(new_width * new_height);
+    for y in 0..new_height {
+        let (y0, y1, fy) = source(new_height, height, y);
+        for x in 0..new_width {
+            let (x0, x1, fx) = source(new_width, width, x);
+            let at = |xx: usize, yy: usize| pixels[yy * width + xx];
+            let (a, b, c, d) = (at(x0, y0), at(x1, y0), at(x0, y1), at(x1, y1));
+            out.push([0, 1, 2].map(|ch| {
+                let top = a[ch] + (b[ch] - a[ch]) * fx;
+                let bottom = c[ch] + (d[ch] - c[ch]) * fx;
+                top + (bottom - top) * fy
+            }));
         }
     }
     out
@@ -542,8 +576,13 @@ pub fn run_render(job: &RenderJob) -> Result<(usize, usize, usize), EstimateErro
             match spec.to_sky() {
                 Some(sky) => (w, h, sky),
                 None => {
-                    let (_, sky) =
-                        photo_mask_and_sky(&photo, photo_path, job.mask.as_deref(), true)?;
+                    let given = match &job.mask {
+                        Some(path) => {
+                            Some(cloudfit_scene::load_mask(path, w, h).map_err(scene_error)?)
+                        }
+                        None => None,
+                    };
+                    let (_, sky) = photo_mask_and_sky(&photo, photo_path, given, true)?;
                     let radiance = sky.unwrap_or_default();
                     (
                         w,

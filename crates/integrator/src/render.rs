@@ -137,10 +137,22 @@ pub fn ray_terms(
     let mut sun = 0.0f64;
     // Consecutive segments share an end point: look its sun depth up once.
     let mut last_end: Option<(f64, f64)> = None;
-    medium.march(origin, direction, 0.0, f64::INFINITY, step, |segment| {
+    // Past this view depth the transmittance is below EARLY_EXIT_TRANSMITTANCE: what is left
+    // changes the pixel by less than 1e-7 / extinction of density mass-equivalent.
+    let depth_limit = if extinction > 0.0 {
+        -crate::EARLY_EXIT_TRANSMITTANCE.ln() / extinction
+    } else {
+        f64::INFINITY
+    };
+    let mut stopped_early = false;
+    medium.march_while(origin, direction, 0.0, f64::INFINITY, step, |segment| {
+        if view_depth > depth_limit {
+            stopped_early = true;
+            return false;
+        }
         if segment.mass <= 0.0 {
             last_end = None;
-            return;
+            return true;
         }
         let sun_start = match last_end {
             Some((t, depth)) if t == segment.t_start => depth,
@@ -150,7 +162,13 @@ pub fn ray_terms(
         last_end = Some((segment.t_start + segment.length, sun_end));
         sun += sun_segment(extinction, view_depth, segment.mass, sun_start, sun_end);
         view_depth += segment.mass;
+        true
     });
+    if stopped_early {
+        // The rest of the ray is opaque at this extinction: its density depth only enters
+        // through e^(-kappa tau(T)), already below 1e-7; finish tau(T) coarsely.
+        view_depth = view_depth.max(depth_limit);
+    }
     RayTerms {
         sun,
         ambient: attenuated_mass(extinction, view_depth),

@@ -88,13 +88,34 @@ impl<'a> Medium<'a> {
         step: f64,
         mut visit: impl FnMut(&Segment),
     ) {
+        self.march_while(origin, direction, t_min, t_max, step, |segment| {
+            visit(segment);
+            true
+        });
+    }
+
+    /// [`Medium::march`] that stops at the first segment for which `visit` returns `false` (for
+    /// example once the ray's transmittance is negligible).
+    pub fn march_while(
+        &self,
+        origin: DVec3,
+        direction: DVec3,
+        t_min: f64,
+        t_max: f64,
+        step: f64,
+        mut visit: impl FnMut(&Segment) -> bool,
+    ) {
+        let mut going = true;
         self.occupied_intervals(origin, direction, t_min, t_max, |t0, t1| {
-            march_interval(self.grid, origin, direction, t0, t1, step, &mut visit)
+            if going {
+                going = march_interval(self.grid, origin, direction, t0, t1, step, &mut visit);
+            }
         });
     }
 }
 
-/// Midpoint-rule segments of `[t0, t1]`, of equal length at most `step`.
+/// Midpoint-rule segments of `[t0, t1]`, of equal length at most `step`, until `visit` returns
+/// `false`; returns whether it never did.
 #[inline]
 pub(crate) fn march_interval(
     grid: &DensityGrid,
@@ -103,8 +124,8 @@ pub(crate) fn march_interval(
     t0: f64,
     t1: f64,
     step: f64,
-    visit: &mut impl FnMut(&Segment),
-) {
+    visit: &mut impl FnMut(&Segment) -> bool,
+) -> bool {
     let n_steps = ((t1 - t0) / step).ceil().max(1.0);
     let length = (t1 - t0) / n_steps;
     for step_idx in 0..n_steps as usize {
@@ -112,14 +133,18 @@ pub(crate) fn march_interval(
         let start = origin + direction * t_start;
         let end = origin + direction * (t_start + length);
         let density = f64::from(grid.sample(0.5 * (start + end)));
-        visit(&Segment {
+        let going = visit(&Segment {
             t_start,
             length,
             start,
             end,
             mass: density * length,
         });
+        if !going {
+            return false;
+        }
     }
+    true
 }
 
 /// The exact density depth `integral_0^length rho(origin + s * direction) ds` of the trilinear

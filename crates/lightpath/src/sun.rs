@@ -168,7 +168,8 @@ impl SunDepth {
                         let (a, b) = (intervals[idx].0.max(s0), intervals[idx].1.min(s1));
                         if b > a {
                             march_interval(grid, origin, -direction, a, b, substep, &mut |seg| {
-                                depth += seg.mass
+                                depth += seg.mass;
+                                true
                             });
                         }
                         idx += 1;
