@@ -157,11 +157,28 @@ pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, l
     if length <= 0.0 {
         return 0.0;
     }
+    // A piece of at most four voxels crosses at most 15 centre planes and 2 faces per axis,
+    // which the fixed breakpoint buffer below holds; longer lines go piece by piece.
+    let piece = 4.0 * grid.voxel_size().min_element();
+    if length > piece {
+        let n_pieces = (length / piece).ceil();
+        let piece = length / n_pieces;
+        return (0..n_pieces as usize)
+            .map(|i| {
+                line_density_depth(
+                    grid,
+                    origin + direction * (piece * i as f64),
+                    direction,
+                    piece,
+                )
+            })
+            .sum();
+    }
     let start = grid.grid_from_world(origin);
     let slope = direction / grid.voxel_size();
     let dims = grid.dims();
     // Breakpoints: crossings of centre planes (half-integers) and box faces (integers 0 and n).
-    let mut breaks = [0.0f64; 32];
+    let mut breaks = [0.0f64; 64];
     let mut n_breaks = 0;
     breaks[n_breaks] = 0.0;
     n_breaks += 1;

@@ -221,7 +221,7 @@ impl SunDepth {
             corner: [0.0; 2],
             top: 0.0,
             spacing,
-            near_field: 0.0,
+            near_field: 1.0,
             rays: [0, 0],
             ray_first: Vec::new(),
             ray_offset: Vec::new(),
