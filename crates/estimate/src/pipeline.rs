@@ -151,7 +151,16 @@ fn photo_mask_and_sky(
         }
     };
     let sky = if need_sky {
-        Some(fill_sky(&decode(&photo.codes), w, h, &fill_region).map_err(photo_error)?)
+        let linear = decode(&photo.codes);
+        match fill_sky(&linear, w, h, &fill_region) {
+            Ok(sky) => Some(sky),
+            // An overcast photo shows no sky: what lies behind the cloud is the cloud deck
+            // itself, so take its median colour as a constant sky.
+            Err(cloudfit_atmosphere::photo::PhotoError::NoSky { .. }) => {
+                Some(vec![median_colour(&linear, &cloud); w * h])
+            }
+            Err(e) => return Err(photo_error(e)),
+        }
     } else {
         None
     };
@@ -453,6 +462,20 @@ fn target_histograms(
         .map_err(|e| EstimateError::Input(format!("photo histogram: {e}")))
     };
     Ok([channel(0)?, channel(1)?, channel(2)?])
+}
+
+/// The per-channel median of the pixels where `mask` holds (of all pixels when none does).
+fn median_colour(pixels: &[[f32; 3]], mask: &[bool]) -> [f32; 3] {
+    let chosen: Vec<&[f32; 3]> = if mask.iter().any(|&m| m) {
+        pixels.iter().zip(mask).filter(|(_, m)| **m).map(|(p, _)| p).collect()
+    } else {
+        pixels.iter().collect()
+    };
+    [0, 1, 2].map(|c| {
+        let mut values: Vec<f32> = chosen.iter().map(|p| p[c]).collect();
+        values.sort_by(f32::total_cmp);
+        values.get(values.len() / 2).copied().unwrap_or(0.0)
+    })
 }
 
 /// Nearest-neighbour resampling of a mask to another size.
