@@ -48,5 +48,7 @@ pub use pipeline::{
     DEFAULT_MAX_SIZE, EstimateJob, EstimateReport, RenderJob, Timings, run_estimate, run_render,
 };
 pub use prepare::{PrecomputeConfig, Stage, volume_info};
-pub use search::{HistoryEntry, Progress, Range, SearchConfig, SearchResult, search};
+pub use search::{
+    HistoryEntry, Progress, Range, SearchConfig, SearchResult, emd_similarity, search,
+};
 pub use synth::{SynthCase, SynthFiles, SynthSpec, framing_camera, synth_case, write_synth_case};

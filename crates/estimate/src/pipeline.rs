@@ -413,30 +413,45 @@ fn write_outputs(
     cloudfit_scene::write_mask_png(&dir.join("mask.png"), w, h, photo_mask).map_err(scene_error)?;
     cloudfit_scene::write_png_linear(&dir.join("sky.png"), w, h, &stage.sky_image())
         .map_err(scene_error)?;
-    let best: Vec<(f64, f64)> = result.history.iter().map(|e| (e.seconds, e.best)).collect();
-    let mean: Vec<(f64, f64)> = result
-        .history
-        .iter()
-        .filter(|e| e.phase == "ga")
-        .map(|e| (e.seconds, e.mean))
+    let phase = |name: &str, value: fn(&crate::HistoryEntry) -> f64| -> Vec<(f64, f64)> {
+        result
+            .history
+            .iter()
+            .filter(|e| e.phase == name)
+            .map(|e| (e.seconds, value(e)))
+            .collect()
+    };
+    let ga_best = phase("ga", |e| e.best);
+    let ga_mean = phase("ga", |e| e.mean);
+    let refine_best = phase("refine", |e| e.best);
+    let all_series = [
+        plot::PlotSeries {
+            label: "genetic search: best (eq. 5)",
+            points: &ga_best,
+            color: [200, 40, 40],
+        },
+        plot::PlotSeries {
+            label: "genetic search: mean (eq. 5)",
+            points: &ga_mean,
+            color: [40, 90, 200],
+        },
+        plot::PlotSeries {
+            label: "refinement: 1 / (1 + EMD)",
+            points: &refine_best,
+            color: [30, 150, 60],
+        },
+    ];
+    // Only the curves that have a point (the mean exists when the search scores by eq. 5).
+    let series: Vec<plot::PlotSeries<'_>> = all_series
+        .into_iter()
+        .filter(|s| s.points.iter().any(|p| p.1.is_finite()))
         .collect();
     let (pw, ph) = (800, 500);
     let pixels = plot::render_plot(&plot::PlotSpec {
         title: "Similarity to the photo",
         x_label: "time (s)",
         y_label: "similarity",
-        series: &[
-            plot::PlotSeries {
-                label: "best",
-                points: &best,
-                color: [200, 40, 40],
-            },
-            plot::PlotSeries {
-                label: "population mean",
-                points: &mean,
-                color: [40, 90, 200],
-            },
-        ],
+        series: &series,
         width: pw,
         height: ph,
     });
@@ -467,7 +482,12 @@ fn target_histograms(
 /// The per-channel median of the pixels where `mask` holds (of all pixels when none does).
 fn median_colour(pixels: &[[f32; 3]], mask: &[bool]) -> [f32; 3] {
     let chosen: Vec<&[f32; 3]> = if mask.iter().any(|&m| m) {
-        pixels.iter().zip(mask).filter(|(_, m)| **m).map(|(p, _)| p).collect()
+        pixels
+            .iter()
+            .zip(mask)
+            .filter(|(_, m)| **m)
+            .map(|(p, _)| p)
+            .collect()
     } else {
         pixels.iter().collect()
     };

@@ -151,9 +151,9 @@ pub struct HistoryEntry {
     pub seconds: f64,
     /// Generation number; refinement steps continue the count.
     pub generation: usize,
-    /// Best similarity so far.
+    /// Best similarity so far: eq. 5 in the genetic search, [`emd_similarity`] in the refinement.
     pub best: f64,
-    /// Mean similarity of the generation (the best, for refinement steps).
+    /// Mean similarity of the generation, when the genetic search scores by eq. 5 (else NaN).
     pub mean: f64,
     /// `"ga"` or `"refine"`.
     pub phase: &'static str,
@@ -458,6 +458,8 @@ pub fn search(
             }
         }
         let mut winner: Option<Refined> = None;
+        // The best distance over every start so far, for the history.
+        let mut best_distance = f64::INFINITY;
         let mut spent_total = 0usize;
         for start_genes in starts {
             let start_air = evaluate_full(start_genes, &mut full_cache).air_extinction;
@@ -491,18 +493,19 @@ pub fn search(
                     refined.genes,
                     candidates.as_deref(),
                     &mut |step, distance| {
+                        best_distance = best_distance.min(distance);
                         history.push(HistoryEntry {
                             seconds: start.elapsed().as_secs_f64(),
                             generation: generation_count + spent + step,
-                            best: best.similarity,
-                            mean: best.similarity,
+                            best: emd_similarity(best_distance),
+                            mean: f64::NAN,
                             phase: "refine",
                         });
                         progress(&Progress {
                             phase: "refine",
                             step: spent + step,
                             total: config.refine_evaluations * rounds * config.refine_starts.max(1),
-                            best: -distance,
+                            best: emd_similarity(best_distance),
                         });
                     },
                 );
@@ -542,10 +545,6 @@ pub fn search(
             channel_similarity,
             air_extinction: refined.air_extinction,
         };
-        if let Some(last) = history.last_mut() {
-            last.best = best.similarity;
-            last.mean = best.similarity;
-        }
     }
     let total_seconds = start.elapsed().as_secs_f64();
     Ok(SearchResult {
@@ -565,6 +564,13 @@ pub fn search(
         ga_seconds,
         refine_seconds: total_seconds - ga_seconds,
     })
+}
+
+/// The refinement's distance (the earth mover's distance summed over the channels, in code
+/// values) as a similarity in (0, 1]: `1 / (1 + mean EMD per channel)`, 1 for identical
+/// histograms.
+pub fn emd_similarity(distance: f64) -> f64 {
+    1.0 / (1.0 + distance / 3.0)
 }
 
 /// What the refinement found.
