@@ -3,6 +3,7 @@
 
 mod closed_forms;
 mod extremes;
+mod properties;
 mod reference;
 
 use cloudfit_atmosphere::Sky;
