@@ -126,40 +126,17 @@ impl Objective {
             }
         }
         if self.air.refine_iterations > 0 {
-            // Golden-section search on the bracket around the best scanned value.
-            let (mut lo, mut hi) = (
+            // Golden-section search on the bracket around the best scanned value, for the
+            // given number of iterations (each shrinks the bracket by the golden ratio).
+            let (lo, hi) = (
                 (best.0 - self.air.step).max(self.air.min),
                 (best.0 + self.air.step).min(self.air.max),
             );
-            let ratio = 0.5 * (5f64.sqrt() - 1.0);
-            let mut x1 = hi - ratio * (hi - lo);
-            let mut x2 = lo + ratio * (hi - lo);
-            let (mut f1, mut f2) = (score(x1), score(x2));
-            for _ in 0..self.air.refine_iterations {
-                if f1 >= f2 {
-                    if f1 > best.1 {
-                        best = (x1, f1);
-                    }
-                    hi = x2;
-                    x2 = x1;
-                    f2 = f1;
-                    x1 = hi - ratio * (hi - lo);
-                    f1 = score(x1);
-                } else {
-                    if f2 > best.1 {
-                        best = (x2, f2);
-                    }
-                    lo = x1;
-                    x1 = x2;
-                    f1 = f2;
-                    x2 = lo + ratio * (hi - lo);
-                    f2 = score(x2);
-                }
-            }
-            for (x, f) in [(x1, f1), (x2, f2)] {
-                if f > best.1 {
-                    best = (x, f);
-                }
+            let ratio: f64 = 0.5 * (5f64.sqrt() - 1.0);
+            let tolerance = (hi - lo) * ratio.powi(self.air.refine_iterations as i32);
+            let (x, f) = crate::transport::golden(lo, hi, tolerance, |x| -score(x));
+            if -f > best.1 {
+                best = (x, -f);
             }
         }
         best
@@ -182,9 +159,7 @@ impl Objective {
         let air = (-air_extinction * self.air_distance).exp() as f32;
         let sky = &self.sky[channel];
         for (i, &sky) in sky.iter().enumerate() {
-            let cloud = sun * (albedo * terms.sun[i] + ambient * terms.ambient[i])
-                + sky * terms.transmittance[i];
-            let radiance = sky + (cloud - sky) * air;
+            let radiance = terms.seen_radiance(i, sun, albedo, ambient, sky, air);
             counts[srgb_code(radiance) as usize] += 1;
         }
         let target = &self.target[channel];

@@ -753,13 +753,16 @@ fn visible_pixels(
     (0..sky_per_cloud_pixel.len())
         .filter(|&i| {
             (0..3).any(|c| {
-                let sky = f64::from(sky_per_cloud_pixel[i][c]);
-                let cloud = sun_color[c]
-                    * (genes[1] * f64::from(terms.sun[i]) + genes[2] * f64::from(terms.ambient[i]))
-                    + sky * f64::from(terms.transmittance[i]);
-                let seen = sky + (cloud - sky) * transmittance[c];
-                let departure =
-                    (i32::from(srgb_code(seen as f32)) - i32::from(srgb_code(sky as f32))).abs();
+                let sky = sky_per_cloud_pixel[i][c];
+                let seen = terms.seen_radiance(
+                    i,
+                    sun_color[c] as f32,
+                    genes[1] as f32,
+                    genes[2] as f32,
+                    sky,
+                    transmittance[c] as f32,
+                );
+                let departure = (i32::from(srgb_code(seen)) - i32::from(srgb_code(sky))).abs();
                 f64::from(departure) >= threshold
             })
         })

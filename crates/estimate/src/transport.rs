@@ -74,7 +74,12 @@ pub const SKY_LEVEL_RANGE: f64 = 0.015;
 
 /// Golden-section search for the minimum of `f` on `[lo, hi]` to width `tolerance`; returns the
 /// best point seen and its value.
-fn golden(mut lo: f64, mut hi: f64, tolerance: f64, mut f: impl FnMut(f64) -> f64) -> (f64, f64) {
+pub(crate) fn golden(
+    mut lo: f64,
+    mut hi: f64,
+    tolerance: f64,
+    mut f: impl FnMut(f64) -> f64,
+) -> (f64, f64) {
     let ratio = 0.5 * (5f64.sqrt() - 1.0);
     let mut x1 = hi - ratio * (hi - lo);
     let mut x2 = lo + ratio * (hi - lo);
@@ -174,9 +179,7 @@ impl TransportObjective {
         scratch.resize(257, 0.0);
         for (i, &sky) in sky.iter().enumerate() {
             let sky = sky * sky_scale;
-            let cloud = sun * (albedo * terms.sun[i] + ambient * terms.ambient[i])
-                + sky * terms.transmittance[i];
-            let linear = sky + (cloud - sky) * air;
+            let linear = terms.seen_radiance(i, sun, albedo, ambient, sky, air);
             if self.hard {
                 scratch[usize::from(cloudfit_histogram::srgb_code(linear))] += 1.0;
             } else {

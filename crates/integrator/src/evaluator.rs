@@ -27,6 +27,24 @@ pub struct CloudTerms {
 }
 
 impl CloudTerms {
+    /// The radiance of covered pixel `idx` as the camera sees it, for one channel: eq. 1 with
+    /// `albedo` and `ambient` under a sun of radiance `sun_color`, in front of `sky`, then eq. 4
+    /// through air of transmittance `air_transmittance` (`e^(-kappa_s d_c)`).
+    #[inline]
+    pub fn seen_radiance(
+        &self,
+        idx: usize,
+        sun_color: f32,
+        albedo: f32,
+        ambient: f32,
+        sky: f32,
+        air_transmittance: f32,
+    ) -> f32 {
+        let cloud = sun_color * (albedo * self.sun[idx] + ambient * self.ambient[idx])
+            + sky * self.transmittance[idx];
+        sky + (cloud - sky) * air_transmittance
+    }
+
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
         4 * (self.sun.len() + self.ambient.len() + self.transmittance.len())
