@@ -1,0 +1,12 @@
+//! Any text given to the scene parser returns a scene or an error, never a panic.
+#![no_main]
+
+use std::path::Path;
+
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|bytes: &[u8]| {
+    if let Ok(text) = std::str::from_utf8(bytes) {
+        let _ = cloudfit_scene::parse_scene(text, Path::new("."), Path::new("fuzz_scene.json"));
+    }
+});
