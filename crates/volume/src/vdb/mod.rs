@@ -33,7 +33,7 @@
 //! Robustness: every length and count is checked against the bytes that remain before anything
 //! is read or allocated, decompressed sizes are fixed by the node sizes, and malformed input of
 //! any kind is a [`VolumeError::Format`] naming the file, the problem and the byte offset, never
-//! a panic. The dense grid is refused when it would exceed [`MAX_VOXELS`], or when it would be
+//! a panic. The dense grid is refused when it would exceed [`MAX_VDB_DENSE_VOXELS`], or when it would be
 //! larger than 2^24 voxels and more than 32 times the number of active voxels (an active box
 //! that sparse is more likely a damaged file than a cloud, and would cost memory out of all
 //! proportion to the data).
@@ -68,6 +68,11 @@ use crate::{DensityGrid, MAX_VOXELS, VolumeError};
 use bytes::{Cursor, ParseError, ParseResult};
 use header::{Descriptor, GridMetadata, IndexToWorld};
 use tree::{Topology, TreeReader, TreeType, ValueKind, entry_position, set_bits};
+
+/// The most voxels a grid read from OpenVDB may densify into (2^27: 512 MiB of f32). A few
+/// damaged bytes can mark whole 128^3 tiles active, so the active count alone cannot bound the
+/// memory a hostile file asks for; this does, well under 1 GiB.
+pub const MAX_VDB_DENSE_VOXELS: u64 = 1 << 27;
 
 /// A dense grid may always hold this many voxels, however sparse the active voxels are.
 const FREE_DENSE_VOXELS: u64 = 1 << 24;
@@ -560,9 +565,9 @@ fn densify(
             extent[0], extent[1], extent[2]
         )
     };
-    if dense > MAX_VOXELS as u128 {
+    if dense > MAX_VOXELS as u128 || dense > u128::from(MAX_VDB_DENSE_VOXELS) {
         return Err(DensifyError::Format(format!(
-            "{} exceeds the limit of {MAX_VOXELS} voxels for a dense grid",
+            "{} exceeds the limit of {MAX_VDB_DENSE_VOXELS} voxels for a dense grid",
             describe()
         )));
     }

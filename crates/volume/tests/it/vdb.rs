@@ -574,3 +574,19 @@ proptest! {
         parse_damaged(name, &damaged);
     }
 }
+
+/// Regression (found by `fuzz_vdb`): a few damaged bytes marked whole tiles active and the reader
+/// densified 1.2 billion empty voxels (4.6 GB). Such grids are now refused before allocating.
+#[test]
+fn hostile_active_boxes_are_refused_before_allocating() {
+    for name in ["vdb_large_active_box.vdb", "vdb_larger_active_box.vdb"] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fuzz/regressions")
+            .join(name);
+        let bytes = std::fs::read(&path).unwrap();
+        let error = cloudfit_volume::vdb::parse_vdb(&bytes, None, &path).unwrap_err();
+        let message = error.to_string();
+        assert!(message.contains("exceeds the limit"), "{message}");
+        assert!(message.contains(name), "{message}");
+    }
+}
