@@ -400,18 +400,28 @@ fn write_outputs(
     cloudfit_scene::write_png_linear(&dir.join("render.png"), w, h, &image.pixels)
         .map_err(scene_error)?;
     cloudfit_scene::write_exr(&dir.join("render.exr"), w, h, &image.pixels).map_err(scene_error)?;
-    // The render over the photo: the cloud's pixels from the render, the rest from the photo.
+    // The render over the photo: where the cloud lets the background through (transmittance E),
+    // the photo replaces the sky the render put there: composite = render + (photo - sky) E, in
+    // linear light. Opaque pixels are the render, faint rims fade into the photo without a halo.
+    let sky_image = stage.sky_image();
     let composite: Vec<[u8; 3]> = image
         .pixels
         .iter()
         .zip(&image.cloud)
-        .zip(&photo.codes)
-        .map(|((p, &cloud), code)| if cloud { p.map(srgb_code) } else { *code })
+        .zip(&image.transmittance)
+        .zip(photo.codes.iter().zip(&sky_image))
+        .map(|(((p, &cloud), &e), (code, sky))| {
+            if cloud {
+                [0, 1, 2].map(|c| srgb_code(p[c] + (srgb_decode(code[c]) - sky[c]) * e))
+            } else {
+                *code
+            }
+        })
         .collect();
     cloudfit_scene::write_png_codes(&dir.join("composite.png"), w, h, &composite)
         .map_err(scene_error)?;
     cloudfit_scene::write_mask_png(&dir.join("mask.png"), w, h, photo_mask).map_err(scene_error)?;
-    cloudfit_scene::write_png_linear(&dir.join("sky.png"), w, h, &stage.sky_image())
+    cloudfit_scene::write_png_linear(&dir.join("sky.png"), w, h, &sky_image)
         .map_err(scene_error)?;
     let phase = |name: &str, value: fn(&crate::HistoryEntry) -> f64| -> Vec<(f64, f64)> {
         result

@@ -86,6 +86,9 @@ pub struct Image {
     /// `true` where the pixel's ray meets the cloud (density depth above
     /// [`CLOUD_DEPTH_THRESHOLD`]).
     pub cloud: Vec<bool>,
+    /// The cloud's transmittance `e^(-kappa tau(T))` along each pixel's ray (1 where the ray
+    /// misses the cloud): how much of what lies behind the cloud shows through it.
+    pub transmittance: Vec<f32>,
 }
 
 /// The cloud's own light along one view ray before the air (eq. 1), split into its
@@ -196,11 +199,13 @@ pub fn render(
     let step = config.step.max(1e-3) * setup.medium.grid().voxel_size().min_element();
     let mut pixels = vec![[0.0f32; 3]; width * height];
     let mut cloud = vec![false; width * height];
+    let mut transmittance = vec![1.0f32; width * height];
     pixels
         .par_chunks_mut(width)
         .zip(cloud.par_chunks_mut(width))
+        .zip(transmittance.par_chunks_mut(width))
         .enumerate()
-        .for_each(|(y, (row, row_cloud))| {
+        .for_each(|(y, ((row, row_cloud), row_transmittance))| {
             for x in 0..width {
                 let direction = camera.ray_direction(x, y);
                 let sky = setup.sky.radiance(x, y, direction);
@@ -214,6 +219,7 @@ pub fn render(
                 );
                 if terms.view_depth > CLOUD_DEPTH_THRESHOLD {
                     row_cloud[x] = true;
+                    row_transmittance[x] = terms.transmittance as f32;
                     row[x] = [0, 1, 2].map(|c| {
                         terms.radiance(params, c, setup.sun_color[c], sky[c], setup.air_distance)
                             as f32
@@ -228,5 +234,6 @@ pub fn render(
         height,
         pixels,
         cloud,
+        transmittance,
     })
 }
