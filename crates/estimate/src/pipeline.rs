@@ -352,8 +352,14 @@ pub fn run_estimate(
     Ok(report)
 }
 
-/// Refuses an output folder whose files would overwrite an input.
+/// Refuses an output folder that is a file, or whose files would overwrite an input.
 fn check_outputs(job: &EstimateJob, scene: &Scene) -> Result<(), EstimateError> {
+    if job.out_dir.exists() && !job.out_dir.is_dir() {
+        return Err(EstimateError::Input(format!(
+            "{}: the output folder is an existing file",
+            job.out_dir.display()
+        )));
+    }
     let inputs: Vec<&Path> = [
         Some(job.scene.as_path()),
         Some(job.photo.as_path()),

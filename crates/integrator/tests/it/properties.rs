@@ -221,3 +221,78 @@ proptest! {
         }
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+
+    /// The search's evaluator, fed view samples marched at the renderer's step, reproduces the
+    /// full-quality render: the bound is f32 storage of the samples and terms, 1e-4 relative
+    /// (or 1e-6 absolute) per channel.
+    #[test]
+    fn evaluator_equals_the_full_quality_render(
+        seed in 0u64..1000,
+        extinction in 0.0f64..3.0,
+        albedo in 0.0f64..2.0,
+        ambient in 0.0f64..1.0,
+        air in 0.0f64..3.0,
+    ) {
+        use cloudfit_atmosphere::Sky;
+        use cloudfit_integrator::{Evaluator, EvaluatorConfig, Params, RenderConfig, Setup, render};
+        use cloudfit_lightpath::{Camera, Medium, SunDepth, SunDepthConfig, ViewConfig, ViewSamples};
+        use cloudfit_volume::{DensityGrid, Occupancy};
+        use glam::DVec3;
+        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let mut next = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 33) as f64) / (1u64 << 31) as f64
+        };
+        let grid = DensityGrid::from_fn([6, 5, 7], |_, _, _| {
+            let v = next();
+            if v < 0.3 { 0.0 } else { (2.0 * v) as f32 }
+        })
+        .unwrap();
+        let occupancy = Occupancy::new(&grid, 2);
+        let medium = Medium::new(&grid, Some(&occupancy));
+        let sun_direction = DVec3::new(next() - 0.5, 0.3 + next(), next() - 0.5);
+        let sun_depth = SunDepth::new(&medium, sun_direction, &SunDepthConfig::default()).unwrap();
+        let camera =
+            Camera::new(DVec3::new(3.0, 2.5, -15.0), DVec3::new(3.0, 2.5, 3.5), DVec3::Y, 30.0, 8, 6)
+                .unwrap();
+        let sky = Sky::Constant([0.3, 0.5, 0.85]);
+        let setup = Setup {
+            medium: &medium,
+            sun_depth: &sun_depth,
+            camera: &camera,
+            sun_color: [1.0, 0.9, 0.8],
+            sky: &sky,
+            air_distance: 1.0,
+        };
+        let params = Params { extinction, albedo, ambient, air_extinction: [air, 0.5 * air, 0.1] };
+        let config = RenderConfig::default();
+        let image = render(&setup, &params, &config).unwrap();
+        let samples =
+            ViewSamples::new(&medium, &camera, &sun_depth, &ViewConfig { step: config.step }).unwrap();
+        let evaluator = Evaluator::new(&samples, EvaluatorConfig::default());
+        let terms = evaluator.terms(extinction);
+        for (idx, &pixel) in samples.cloud_pixels().iter().enumerate() {
+            for c in 0..3 {
+                let air_transmittance = (-params.air_extinction[c]).exp() as f32;
+                let sky_c = [0.3f32, 0.5, 0.85][c];
+                let fast = terms.seen_radiance(
+                    idx,
+                    setup.sun_color[c] as f32,
+                    albedo as f32,
+                    ambient as f32,
+                    sky_c,
+                    air_transmittance,
+                );
+                let full = image.pixels[pixel as usize][c];
+                let bound = 1e-4 * full.abs().max(fast.abs()) + 1e-6;
+                proptest::prop_assert!((fast - full).abs() <= bound, "pixel {pixel} channel {c}: {fast} vs {full}");
+            }
+        }
+        // The same pixels see the cloud.
+        let render_cloud = image.cloud.iter().filter(|&&c| c).count();
+        proptest::prop_assert_eq!(render_cloud, samples.cloud_pixel_count());
+    }
+}
