@@ -1,0 +1,70 @@
+//! Benchmarks of the integrator on the procedural cumulus at half the paper's grid (140 x 50 x
+//! 93) and 320 x 240 pixels: the full-quality render, and the evaluator's terms for one
+//! extinction (what each new extinction of a search costs).
+
+use std::hint::black_box;
+
+use cloudfit_atmosphere::Sky;
+use cloudfit_integrator::{Evaluator, EvaluatorConfig, Params, RenderConfig, Setup, render};
+use cloudfit_lightpath::{Camera, Medium, SunDepth, SunDepthConfig, ViewConfig, ViewSamples};
+use cloudfit_volume::{Occupancy, procedural};
+use criterion::{Criterion, criterion_group, criterion_main};
+use glam::DVec3;
+
+fn benches(c: &mut Criterion) {
+    let grid = procedural::cumulus(&procedural::CumulusConfig {
+        dims: [140, 50, 93],
+        ..procedural::CumulusConfig::default()
+    });
+    let occupancy = Occupancy::new(&grid, 8);
+    let medium = Medium::new(&grid, Some(&occupancy));
+    let sun = DVec3::new(0.45, 0.8, -0.4);
+    let sun_depth = SunDepth::new(&medium, sun, &SunDepthConfig::default()).unwrap();
+    let camera = Camera::new(
+        DVec3::new(70.0, 25.0, -160.0),
+        DVec3::new(70.0, 25.0, 46.5),
+        DVec3::Y,
+        40.0,
+        320,
+        240,
+    )
+    .unwrap();
+    let sky = Sky::Constant([0.3, 0.5, 0.85]);
+    let setup = Setup {
+        medium: &medium,
+        sun_depth: &sun_depth,
+        camera: &camera,
+        sun_color: [1.0, 0.97, 0.92],
+        sky: &sky,
+        air_distance: 1.0,
+    };
+    let params = Params {
+        extinction: 0.42,
+        albedo: 0.61,
+        ambient: 0.18,
+        air_extinction: [0.35, 0.62, 1.13],
+    };
+    let mut group = c.benchmark_group("integrator");
+    group.sample_size(10);
+    group.bench_function("sun depth lattice", |b| {
+        b.iter(|| SunDepth::new(&medium, black_box(sun), &SunDepthConfig::default()).unwrap())
+    });
+    group.bench_function("full-quality render 320x240", |b| {
+        b.iter(|| render(&setup, black_box(&params), &RenderConfig::default()).unwrap())
+    });
+    let samples =
+        ViewSamples::new(&medium, &camera, &sun_depth, &ViewConfig { step: 0.125 }).unwrap();
+    group.bench_function("view samples 320x240", |b| {
+        b.iter(|| {
+            ViewSamples::new(&medium, &camera, &sun_depth, &ViewConfig { step: 0.125 }).unwrap()
+        })
+    });
+    let evaluator = Evaluator::new(&samples, EvaluatorConfig::default());
+    group.bench_function("evaluator terms, one new extinction", |b| {
+        b.iter(|| evaluator.terms(black_box(0.42)))
+    });
+    group.finish();
+}
+
+criterion_group!(integrator, benches);
+criterion_main!(integrator);
