@@ -179,6 +179,12 @@ pub fn run_estimate(
 ) -> Result<EstimateReport, EstimateError> {
     let start = Instant::now();
     let mut timings = Timings::default();
+    if job.max_size < 16 {
+        return Err(EstimateError::Input(format!(
+            "the working size (--max-size) is {} pixels; it must be at least 16",
+            job.max_size
+        )));
+    }
     let scene = cloudfit_scene::load_scene(&job.scene).map_err(scene_error)?;
     let photo = cloudfit_scene::load_photo(&job.photo).map_err(scene_error)?;
     let (full_w, full_h) = scene
@@ -198,7 +204,7 @@ pub fn run_estimate(
     let sky_from_photo = matches!(scene.sky, SkySpec::Photo);
     // The photo's cloud and sky are found at the working size (the sky is smooth, the mask only
     // feeds histograms) and scaled up for the full-size outputs.
-    let work_photo = photo.resized(job.max_size.max(16));
+    let work_photo = photo.resized(job.max_size);
     let (w, h) = (work_photo.width, work_photo.height);
     let given_mask = match &job.mask {
         Some(path) => Some(cloudfit_scene::load_mask(path, full_w, full_h).map_err(scene_error)?),
