@@ -59,6 +59,7 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Some("validate") => validate(flag("--quick")),
+        Some("bench") => bench(flag("--quick")),
         Some("probe") => {
             let seed: u64 = value("--seed").unwrap_or_else(|| "1".into()).parse()?;
             probe(&case_spec(seed, flag("--paper-scale")), flag("--emd"))
@@ -69,6 +70,7 @@ fn main() -> anyhow::Result<()> {
             );
             eprintln!("       cargo xtask probe --seed N [--paper-scale] [--emd]");
             eprintln!("       cargo xtask validate [--quick]");
+            eprintln!("       cargo xtask bench [--quick]");
             bail!("unknown task")
         }
     }
@@ -249,6 +251,61 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
             t.extinction,
             t.albedo,
             t.ambient * f,
+        );
+    }
+    Ok(())
+}
+
+/// Runs the paper-scale case (or, with `quick`, a small one) under several configurations and
+/// prints a table of wall time per phase against the worst parameter error.
+fn bench(quick: bool) -> anyhow::Result<()> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let work = root.join("target").join("bench");
+    let case = well_exposed_case(if quick { 2 } else { 11 }, !quick)?;
+    let files = write_synth_case(&case, &work.join("input"), false)?;
+    let base = EstimateJob {
+        scene: files.scene,
+        photo: files.photo,
+        mask: Some(files.mask),
+        out_dir: work.join("output"),
+        search: SearchConfig::default_with_seed(case.spec.seed),
+        precompute: PrecomputeConfig::default(),
+        max_size: DEFAULT_MAX_SIZE,
+    };
+    type Tweak = fn(&mut EstimateJob);
+    let configs: [(&str, Tweak); 6] = [
+        ("default", |_| {}),
+        ("view step 0.25 voxel", |j| j.precompute.view.step = 0.25),
+        ("refine on 12k pixels", |j| j.search.refine_pixels = 12_000),
+        ("one refinement start", |j| j.search.refine_starts = 1),
+        ("no empty-space skipping", |j| {
+            j.precompute.skip_empty = false
+        }),
+        ("no early ray exit", |j| {
+            j.search.evaluator.early_exit = false
+        }),
+    ];
+    println!(
+        "{:<26} {:>8} {:>8} {:>8} {:>8} {:>8} {:>10}",
+        "configuration", "total s", "sun s", "view s", "ga s", "refine s", "worst err"
+    );
+    for (name, tweak) in configs {
+        let mut job = base.clone();
+        tweak(&mut job);
+        let report = run_estimate(&job, &mut |_| {})?;
+        let worst = compare(&case.spec.truth, &report.params)
+            .into_iter()
+            .map(|row| row.3)
+            .fold(0.0, f64::max);
+        let t = &report.timings;
+        println!(
+            "{name:<26} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>9.3}%",
+            t.total,
+            t.sun_depth,
+            t.view_samples,
+            t.ga,
+            t.refine,
+            100.0 * worst
         );
     }
     Ok(())
