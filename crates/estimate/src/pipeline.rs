@@ -342,15 +342,7 @@ pub fn run_estimate(
         },
         sky: if sky_from_photo { "photo" } else { "scene" },
     };
-    write_outputs(
-        job,
-        &photo,
-        &full_mask,
-        &full_stage,
-        &image,
-        &result,
-        &report,
-    )?;
+    write_outputs(job, &photo, &full_mask, &full_stage, &image, &result)?;
     timings.write = t.elapsed().as_secs_f64();
     timings.total = start.elapsed().as_secs_f64();
     let report = EstimateReport { timings, ..report };
@@ -393,7 +385,7 @@ const OUTPUT_NAMES: [&str; 8] = [
     "sky.png",
 ];
 
-#[allow(clippy::too_many_arguments)]
+/// Writes every output of `run_estimate` but `report.json` (written last, with the timings).
 fn write_outputs(
     job: &EstimateJob,
     photo: &Photo,
@@ -401,7 +393,6 @@ fn write_outputs(
     stage: &Stage,
     image: &Image,
     result: &SearchResult,
-    _report: &EstimateReport,
 ) -> Result<(), EstimateError> {
     let dir = &job.out_dir;
     std::fs::create_dir_all(dir)
