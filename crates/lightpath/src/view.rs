@@ -2,6 +2,9 @@
 
 use rayon::prelude::*;
 
+use cloudfit_volume::DensityGrid;
+use glam::DVec3;
+
 use crate::{Camera, LightpathError, Medium, SunDepth};
 
 /// A ray meets the cloud when its density depth exceeds this (DESIGN section 4); such pixels are
@@ -222,4 +225,216 @@ struct RowSamples {
     mass: Vec<f32>,
     sun_start: Vec<f32>,
     sun_end: Vec<f32>,
+}
+
+/// The sun-independent part of [`ViewSamples`] for chosen pixels: where each view segment lies
+/// and its density mass. A search over sun directions marches the view rays once, keeps their
+/// paths, and only looks up the sun depth along them for each direction it tries
+/// ([`ViewPaths::samples`]), which gives exactly what [`ViewSamples::new`] gives for those
+/// pixels.
+#[derive(Clone, Debug, Default)]
+pub struct ViewPaths {
+    width: usize,
+    height: usize,
+    origin: DVec3,
+    cloud_pixels: Vec<u32>,
+    directions: Vec<DVec3>,
+    view_depth: Vec<f64>,
+    offsets: Vec<u32>,
+    t_start: Vec<f64>,
+    length: Vec<f64>,
+    mass: Vec<f32>,
+}
+
+impl ViewPaths {
+    /// Marches the rays of `camera` through the pixels `pixels` (row-major indices `y * width +
+    /// x`; out-of-image indices are skipped) and keeps the paths of those whose ray meets the
+    /// cloud, in the order given.
+    ///
+    /// # Errors
+    /// [`LightpathError::TooLarge`] when the segments exceed 2^32.
+    pub fn new(
+        medium: &Medium<'_>,
+        camera: &Camera,
+        pixels: &[u32],
+        config: &ViewConfig,
+    ) -> Result<Self, LightpathError> {
+        let grid = medium.grid();
+        let step = config.step.max(1e-3) * grid.voxel_size().min_element();
+        let (width, height) = (camera.width(), camera.height());
+        type Path = (u32, DVec3, f64, Vec<(f64, f64, f32)>);
+        let paths: Vec<Option<Path>> = pixels
+            .par_iter()
+            .map(|&pixel| {
+                let index = pixel as usize;
+                if index >= width * height {
+                    return None;
+                }
+                let direction = camera.ray_direction(index % width, index / width);
+                let mut segments = Vec::new();
+                let mut depth = 0.0f64;
+                medium.march(
+                    camera.position(),
+                    direction,
+                    0.0,
+                    f64::INFINITY,
+                    step,
+                    |segment| {
+                        if segment.mass > 0.0 {
+                            depth += segment.mass;
+                            segments.push((segment.t_start, segment.length, segment.mass as f32));
+                        }
+                    },
+                );
+                (depth > CLOUD_DEPTH_THRESHOLD).then_some((pixel, direction, depth, segments))
+            })
+            .collect();
+        let total: usize = paths.iter().flatten().map(|p| p.3.len()).sum();
+        if total > u32::MAX as usize {
+            return Err(LightpathError::TooLarge(format!(
+                "{total} samples; raise the view step"
+            )));
+        }
+        let mut out = Self {
+            width,
+            height,
+            origin: camera.position(),
+            ..Self::default()
+        };
+        out.offsets.push(0);
+        for (pixel, direction, depth, segments) in paths.into_iter().flatten() {
+            out.cloud_pixels.push(pixel);
+            out.directions.push(direction);
+            out.view_depth.push(depth);
+            for (t_start, length, mass) in segments {
+                out.t_start.push(t_start);
+                out.length.push(length);
+                out.mass.push(mass);
+            }
+            out.offsets.push(out.mass.len() as u32);
+        }
+        Ok(out)
+    }
+
+    /// Row-major indices of the kept pixels (those whose ray meets the cloud), in the order given.
+    pub fn cloud_pixels(&self) -> &[u32] {
+        &self.cloud_pixels
+    }
+
+    /// Number of stored segments.
+    pub fn segment_count(&self) -> usize {
+        self.mass.len()
+    }
+
+    /// The view samples of the kept pixels under `sun`: the sun depth looked up at every
+    /// segment's ends (shared ends once), as [`ViewSamples::new`] does. The result's cloud pixels
+    /// are [`ViewPaths::cloud_pixels`], in their order.
+    pub fn samples(&self, grid: &DensityGrid, sun: &SunDepth) -> ViewSamples {
+        let per_pixel: Vec<(Vec<f32>, Vec<f32>)> = (0..self.cloud_pixels.len())
+            .into_par_iter()
+            .map(|idx| {
+                let range = self.offsets[idx] as usize..self.offsets[idx + 1] as usize;
+                let direction = self.directions[idx];
+                let mut sun_start = Vec::with_capacity(range.len());
+                let mut sun_end = Vec::with_capacity(range.len());
+                let mut last_end: Option<(f64, f64)> = None;
+                for s in range {
+                    let t_start = self.t_start[s];
+                    let t_end = t_start + self.length[s];
+                    let start_depth = match last_end {
+                        Some((t, depth)) if t == t_start => depth,
+                        _ => sun.at_refined(grid, self.origin + direction * t_start),
+                    };
+                    let end_depth = sun.at_refined(grid, self.origin + direction * t_end);
+                    last_end = Some((t_end, end_depth));
+                    sun_start.push(start_depth as f32);
+                    sun_end.push(end_depth as f32);
+                }
+                (sun_start, sun_end)
+            })
+            .collect();
+        let mut samples = ViewSamples {
+            width: self.width,
+            height: self.height,
+            cloud_pixels: self.cloud_pixels.clone(),
+            view_depth: self.view_depth.clone(),
+            offsets: self.offsets.clone(),
+            mass: self.mass.clone(),
+            sun_start: Vec::with_capacity(self.mass.len()),
+            sun_end: Vec::with_capacity(self.mass.len()),
+        };
+        for (start, end) in per_pixel {
+            samples.sun_start.extend_from_slice(&start);
+            samples.sun_end.extend_from_slice(&end);
+        }
+        samples
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::SunDepthConfig;
+    use cloudfit_volume::Occupancy;
+
+    /// Two overlapping soft blobs in an 20 x 12 x 16 grid, with empty space around them.
+    fn blobs() -> DensityGrid {
+        let dims = [20, 12, 16];
+        let mut data = vec![0.0f32; dims[0] * dims[1] * dims[2]];
+        for i in 0..dims[0] {
+            for j in 0..dims[1] {
+                for k in 0..dims[2] {
+                    let p = DVec3::new(i as f64, j as f64, k as f64);
+                    let a = (p - DVec3::new(7.0, 6.0, 8.0)).length() / 4.5;
+                    let b = (p - DVec3::new(12.0, 5.0, 7.0)).length() / 3.5;
+                    let v = (1.0 - a * a).max(0.0) + 0.6 * (1.0 - b * b).max(0.0);
+                    data[(i * dims[1] + j) * dims[2] + k] = v as f32;
+                }
+            }
+        }
+        DensityGrid::new(dims, data).unwrap()
+    }
+
+    #[test]
+    fn paths_give_the_samples_of_a_full_march() {
+        let grid = blobs();
+        let occupancy = Occupancy::new(&grid, 4);
+        let medium = Medium::new(&grid, Some(&occupancy));
+        let camera = Camera::new(
+            DVec3::new(10.0, 6.0, -30.0),
+            DVec3::new(10.0, 6.0, 8.0),
+            DVec3::Y,
+            30.0,
+            24,
+            16,
+        )
+        .unwrap();
+        let config = ViewConfig { step: 0.25 };
+        let sun = SunDepth::new(
+            &medium,
+            DVec3::new(0.5, 0.7, -0.3).normalize(),
+            &SunDepthConfig::default(),
+        )
+        .unwrap();
+        let full = ViewSamples::new(&medium, &camera, &sun, &config).unwrap();
+        // Every third pixel, one outside the image, in reverse order.
+        let mut pixels: Vec<u32> = (0..24 * 16).step_by(3).rev().collect();
+        pixels.push(24 * 16 + 5);
+        let paths = ViewPaths::new(&medium, &camera, &pixels, &config).unwrap();
+        let samples = paths.samples(&grid, &sun);
+        assert!(samples.cloud_pixel_count() > 20);
+        assert_eq!(samples.cloud_pixels(), paths.cloud_pixels());
+        let mut seen = 0;
+        for &pixel in &pixels {
+            let in_full = full.cloud_pixels().iter().position(|&p| p == pixel);
+            let in_paths = samples.cloud_pixels().iter().position(|&p| p == pixel);
+            assert_eq!(in_full.is_some(), in_paths.is_some(), "pixel {pixel}");
+            if let (Some(a), Some(b)) = (in_full, in_paths) {
+                assert_eq!(full.samples(a), samples.samples(b), "pixel {pixel}");
+                assert_eq!(full.view_depths()[a], samples.view_depths()[b]);
+                seen += 1;
+            }
+        }
+        assert_eq!(seen, samples.cloud_pixel_count());
+    }
 }
