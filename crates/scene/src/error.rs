@@ -57,12 +57,14 @@ pub enum SceneError {
         /// The object that should hold it (dotted path, empty for the top level).
         place: String,
     },
-    /// A value has the wrong type or is out of its range.
-    #[error("{}: \"{field}\": {message}", path.display())]
+    /// A value has the wrong type or is out of its range, or (with an empty `field`) the file as a
+    /// whole is not a JSON text cloudfit reads (too large, not UTF-8).
+    #[error("{}: {}{message}", path.display(), field_phrase(field))]
     InvalidValue {
         /// The file.
         path: PathBuf,
-        /// The value's dotted path (`"camera.fov_y_deg"`, `"volume.voxel_size[1]"`).
+        /// The value's dotted path (`"camera.fov_y_deg"`, `"volume.voxel_size[1]"`); empty when
+        /// the problem is the whole file.
         field: String,
         /// What is wrong with it.
         message: String,
@@ -176,6 +178,14 @@ impl SceneError {
             path: path.to_path_buf(),
             message: message.into(),
         }
+    }
+}
+
+fn field_phrase(field: &str) -> String {
+    if field.is_empty() {
+        String::new()
+    } else {
+        format!("\"{field}\": ")
     }
 }
 

@@ -117,8 +117,16 @@ impl<'de> Visitor<'de> for JsonVisitor {
     }
 }
 
+/// The UTF-8 byte order mark that some Windows editors write at the start of a text file.
+const UTF8_BOM: char = '\u{feff}';
+
 /// Parses JSON text strictly (see the module docs); errors name `path` and the line and column.
+///
+/// One UTF-8 byte order mark at the start is skipped (JSON forbids it, RFC 8259 section 8.1, but
+/// lets a parser ignore it, and editors write it unseen); line and column numbers count from
+/// after it.
 pub(crate) fn parse(text: &str, path: &Path) -> Result<Json, SceneError> {
+    let text = text.strip_prefix(UTF8_BOM).unwrap_or(text);
     serde_json::from_str(text).map_err(|error| SceneError::Json {
         path: path.to_path_buf(),
         error,
@@ -126,25 +134,44 @@ pub(crate) fn parse(text: &str, path: &Path) -> Result<Json, SceneError> {
 }
 
 /// Reads a JSON file of at most [`MAX_JSON_BYTES`] into a string.
+///
+/// # Errors
+/// [`SceneError::Io`] when the file cannot be read; [`SceneError::InvalidValue`] naming the file
+/// when it is over the size limit, UTF-16 text, or not UTF-8 (with the byte offset of the first
+/// bad byte).
 pub(crate) fn read_text(path: &Path) -> Result<String, SceneError> {
     use std::io::Read;
     let file = std::fs::File::open(path).map_err(|error| SceneError::io(path, error))?;
-    let mut text = String::new();
+    let mut bytes = Vec::new();
     // Read one byte past the limit to tell a file at the limit from a longer one.
     file.take(MAX_JSON_BYTES + 1)
-        .read_to_string(&mut text)
+        .read_to_end(&mut bytes)
         .map_err(|error| SceneError::io(path, error))?;
-    if text.len() as u64 > MAX_JSON_BYTES {
-        return Err(SceneError::InvalidValue {
-            path: path.to_path_buf(),
-            field: String::new(),
-            message: format!(
-                "the file is larger than {} MiB; this is not a cloudfit JSON file",
-                MAX_JSON_BYTES >> 20
-            ),
-        });
+    let whole_file = |message: String| SceneError::InvalidValue {
+        path: path.to_path_buf(),
+        field: String::new(),
+        message,
+    };
+    if bytes.len() as u64 > MAX_JSON_BYTES {
+        return Err(whole_file(format!(
+            "the file is larger than {} MiB; this is not a cloudfit JSON file",
+            MAX_JSON_BYTES >> 20
+        )));
     }
-    Ok(text)
+    if bytes.starts_with(&[0xFF, 0xFE]) || bytes.starts_with(&[0xFE, 0xFF]) {
+        return Err(whole_file(
+            "the file is UTF-16 text (it starts with a UTF-16 byte order mark); save it as UTF-8"
+                .to_string(),
+        ));
+    }
+    String::from_utf8(bytes).map_err(|error| {
+        let at = error.utf8_error().valid_up_to();
+        let byte = error.as_bytes()[at];
+        whole_file(format!(
+            "the file is not UTF-8 text: byte 0x{byte:02X} at byte {at} does not start a valid \
+             UTF-8 character; save it as UTF-8"
+        ))
+    })
 }
 
 /// The file a value came from, for errors.

@@ -15,7 +15,8 @@ use crate::{MAX_PIXELS, SceneError};
 /// temporary file is removed when anything fails.
 ///
 /// # Errors
-/// [`SceneError::Io`] naming `path` (or the temporary file) when writing or renaming fails.
+/// [`SceneError::Io`] naming `path` (not the temporary file, which the user never named) when
+/// writing or renaming fails.
 pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), SceneError> {
     let file_name = path.file_name().ok_or_else(|| SceneError::Io {
         path: path.to_path_buf(),
@@ -28,7 +29,8 @@ pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), SceneError> {
     temp_name.push(format!(".tmp-{}", std::process::id()));
     let temp = path.with_file_name(temp_name);
     let result = write_and_sync(&temp, bytes)
-        .and_then(|()| fs::rename(&temp, path).map_err(|error| SceneError::io(path, error)));
+        .and_then(|()| fs::rename(&temp, path))
+        .map_err(|error| SceneError::io(path, error));
     if result.is_err() {
         // Best effort: the temporary file may not exist if creating it failed.
         let _ = fs::remove_file(&temp);
@@ -36,11 +38,10 @@ pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), SceneError> {
     result
 }
 
-fn write_and_sync(temp: &Path, bytes: &[u8]) -> Result<(), SceneError> {
-    let mut file = fs::File::create(temp).map_err(|error| SceneError::io(temp, error))?;
-    file.write_all(bytes)
-        .and_then(|()| file.sync_all())
-        .map_err(|error| SceneError::io(temp, error))
+fn write_and_sync(temp: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut file = fs::File::create(temp)?;
+    file.write_all(bytes)?;
+    file.sync_all()
 }
 
 /// Writes any serialisable value as pretty JSON (two-space indent, a final newline), whole.

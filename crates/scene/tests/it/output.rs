@@ -32,7 +32,14 @@ fn a_failed_write_leaves_neither_output_nor_temporary() {
     assert_eq!(dir.file_names(), ["taken"]);
     // A folder that does not exist: nothing is created anywhere.
     let nowhere = dir.join("missing").join("out.png");
-    assert!(write_png_codes(&nowhere, 1, 1, &[[0; 3]]).is_err());
+    let error = write_png_codes(&nowhere, 1, 1, &[[0; 3]]).unwrap_err();
+    // The error names the output as given, not the temporary file the user never named.
+    let message = error.to_string();
+    assert!(
+        message.starts_with(&format!("{}: ", nowhere.display())),
+        "{message}"
+    );
+    assert!(!message.contains(".tmp-"), "{message}");
     assert_eq!(dir.file_names(), ["taken"]);
 }
 
