@@ -1,5 +1,7 @@
 //! The sun depth lattice against a fine-step integral, and the camera's conventions.
 
+mod grazing;
+
 use cloudfit_lightpath::{Camera, Medium, SunDepth, SunDepthConfig, line_density_depth};
 use cloudfit_volume::{DensityGrid, Occupancy};
 use glam::DVec3;
