@@ -3,6 +3,7 @@
 
 mod closed_forms;
 mod extremes;
+mod grazing;
 mod properties;
 mod reference;
 

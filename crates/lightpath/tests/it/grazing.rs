@@ -517,15 +517,17 @@ proptest! {
         let step = ViewConfig::default().step * grid.voxel_size().min_element();
         let max = max_density(&grid);
         let bounds = grid.world_bounds();
-        let sun_limit = max
-            * (bounds.size().length() + SunDepthConfig::default().near_field * grid.voxel_size().min_element())
-            * (1.0 + 1e-6);
+        let near_field = SunDepthConfig::default().near_field * grid.voxel_size().min_element();
+        let sun_limit = max * (bounds.size().length() + near_field) * (1.0 + 1e-6);
 
         let found = samples.cloud_pixels().iter().position(|&p| p as usize == centre);
         if expected > CLOUD_DEPTH_THRESHOLD * (1.0 + 1e-6) {
             let idx = found.expect("the centre pixel sees the cloud");
             let depth = samples.view_depths()[idx];
-            prop_assert!(close(depth, expected), "view depth {} vs closed form {}", depth, expected);
+            prop_assert!(
+                close(depth, expected),
+                "view depth {} vs closed form {}", depth, expected
+            );
         } else if expected < CLOUD_DEPTH_THRESHOLD * (1.0 - 1e-6) {
             prop_assert!(found.is_none(), "depth {} but a cloud pixel", expected);
         }
