@@ -78,7 +78,7 @@ pub enum SceneError {
         message: String,
     },
     /// The scene's volume could not be read or does not accept the scene's overrides.
-    #[error("{}: volume {}: {error}", scene.display(), volume.display())]
+    #[error("{}: {}", scene.display(), volume_phrase(volume, error))]
     Volume {
         /// The scene file.
         scene: PathBuf,
@@ -178,6 +178,18 @@ impl SceneError {
             path: path.to_path_buf(),
             message: message.into(),
         }
+    }
+}
+
+/// `volume <file>: <problem>`, naming the volume file once: a reader's error already starts with
+/// it, an error of the scene's overrides does not.
+fn volume_phrase(volume: &Path, error: &VolumeError) -> String {
+    let message = error.to_string();
+    let named = format!("{}: ", volume.display());
+    if message.starts_with(&named) {
+        format!("volume {message}")
+    } else {
+        format!("volume {named}{message}")
     }
 }
 

@@ -113,8 +113,11 @@ fn a_missing_volume_file_names_the_scene_and_the_volume() {
     assert!(matches!(error, SceneError::Volume { .. }), "{error:?}");
     let text = error.to_string();
     assert!(text.contains(&scene_path.display().to_string()), "{text}");
+    // The volume reader's error names the volume file already: it appears once.
+    let volume = dir.join("cloud.npy").display().to_string();
+    assert_eq!(text.matches(&volume).count(), 1, "{text}");
     assert!(
-        text.contains(&dir.join("cloud.npy").display().to_string()),
+        text.starts_with(&format!("{}: volume {volume}: ", scene_path.display())),
         "{text}"
     );
 }
