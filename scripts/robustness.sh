@@ -147,6 +147,8 @@ open("scene_not_json.json", "w").write('{"volume": {"path": "volume.npy",')
 open("scene_deep.json", "w").write("[" * 100000 + "]" * 100000)
 open("scene_empty.json", "w").write("")
 open("scene_bom.json", "w", encoding="utf-8-sig").write(json.dumps(scene))
+# Python's "utf-16" writes a byte order mark, as Windows Notepad's "Unicode" does.
+open("scene_utf16.json", "w", encoding="utf-16").write(json.dumps(scene))
 open("scene_latin1.json", "wb").write(b'{"volume": "\xff\xfe"}')
 # The JSON text 1e999 (inf after parsing) cannot come from json.dump; write it by hand.
 open("scene_sun_color_inf.json", "w").write(
@@ -169,6 +171,8 @@ params_variant("params_huge.json", lambda p: p.update(extinction=1e300, albedo=1
 open("params_inf.json", "w").write(
     '{"extinction": 1e999, "albedo": 0.5, "ambient": 0.2, "air_extinction": [1, 1, 1]}')
 open("params_array.json", "w").write("[1, 2, 3]")
+open("params_bom.json", "w", encoding="utf-8-sig").write(json.dumps(params))
+open("params_latin1.json", "wb").write(b'{"extinction": 0.5, "albedo": "\xe9"}')
 
 # PNG images written by hand (zlib, filter 0).
 def png(name, width, height, channels, pixel):
@@ -196,10 +200,11 @@ open("photo_huge_header.png", "wb").write(bytes(data))
 photo = open("photo.png", "rb").read()
 write("photo_trunc.png", photo[: len(photo) // 2])
 write("mask_garbage.png", b"this is not a png at all")
+write("mask_empty.png", b"")
 shutil.copy("scene.json", "scene_copy.json")
 PY
 
-for f in photo.png mask.png scene_copy.json truth.json; do cp "$f" "$f.orig"; done
+for f in photo.png mask.png scene_copy.json truth.json volume.npy; do cp "$f" "$f.orig"; done
 
 # ---- Run the cases ---------------------------------------------------------------------------
 OPEN=()
@@ -287,13 +292,19 @@ run_case "render valid (baseline)" render --scene scene.json --params truth.json
 for s in unknown_top unknown_camera missing_camera missing_sun_dir width_string width_float \
     width_zero width_huge fov_180 up_parallel sun_zero sun_negative_color sun_color_inf \
     density_scale_negative density_scale_infinity density_scale_1e38 volume_near_f32_max volume_missing volume_nan volume_huge \
-    volume_zero volume_self distance_negative not_json deep empty bom latin1; do
+    volume_zero volume_self distance_negative not_json deep empty bom utf16 latin1; do
     run_case "scene $s" render --scene "scene_$s.json" --params truth.json --out out.png
 done
-for p in unknown missing string negative air_two null huge inf array; do
+for p in unknown missing string negative air_two null huge inf array bom latin1; do
     run_case "params $p" render --scene scene.json --params "params_$p.json" --out out.png
 done
+run_case "render --params is a scene file" render --scene scene.json --params scene.json --out out.png
+run_case "render --scene is a params file" render --scene truth.json --params truth.json --out out.png
+run_case "render --scene is a directory" render --scene . --params truth.json --out out.png
 run_case "render sky=photo without --photo" render --scene scene_sky_photo.json --params truth.json --out out.png
+run_case "render sky=photo, photo missing" render --scene scene_sky_photo.json --params truth.json --photo nowhere.png --out out.png
+run_case "render sky=photo, photo of another aspect" render --scene scene_sky_photo.json --params truth.json --photo photo_square.png --out out.png
+GUARD=mask.png run_case "render --out = --mask" render --scene scene_sky_photo.json --params truth.json --photo photo.png --mask mask.png --out mask.png
 GUARD=photo.png run_case "render --out = --photo" render --scene scene_sky_photo.json --params truth.json --photo photo.png --out photo.png
 GUARD=truth.json run_case "render --out = --params (.json)" render --scene scene.json --params truth.json --out truth.json
 run_case "render --out unknown extension" render --scene scene.json --params truth.json --out out.tiff
@@ -306,12 +317,15 @@ run_case "estimate all-black mask" estimate --scene scene.json --photo photo.png
 run_case "estimate all-white mask" estimate --scene scene.json --photo photo.png --mask mask_white.png --out est_white
 run_case "estimate mask of another size" estimate --scene scene.json --photo photo.png --mask mask_small.png --out est_small
 run_case "estimate mask not a PNG" estimate --scene scene.json --photo photo.png --mask mask_garbage.png --out est_garbage
+run_case "estimate empty mask file" estimate --scene scene.json --photo photo.png --mask mask_empty.png --out est_empty
+run_case "estimate photo missing" estimate --scene scene.json --photo nowhere.png --out est_nowhere
 run_case "estimate all-black photo" estimate --scene scene.json --photo photo_black.png --out est_black_photo
 run_case "estimate truncated photo" estimate --scene scene.json --photo photo_trunc.png --out est_trunc
 run_case "estimate PNG header 100000x100000" estimate --scene scene.json --photo photo_huge_header.png --out est_huge
 GUARD=photo.png run_case "estimate --out = --photo" estimate --scene scene.json --photo photo.png --mask mask.png --out photo.png
 GUARD=mask.png run_case "estimate --out = --mask" estimate --scene scene.json --photo photo.png --mask mask.png --out mask.png
 GUARD=scene_copy.json run_case "estimate --out = --scene" estimate --scene scene_copy.json --photo photo.png --mask mask.png --out scene_copy.json
+GUARD=volume.npy run_case "estimate --out = the scene's volume" estimate --scene scene.json --photo photo.png --mask mask.png --out volume.npy
 run_case "estimate --population 0" estimate --scene scene.json --photo photo.png --mask mask.png --population 0 --out est_pop0
 run_case "estimate --generations 0" estimate --scene scene.json --photo photo.png --mask mask.png --generations 0 --out est_gen0
 run_case "estimate --max-size 0" estimate --scene scene.json --photo photo.png --mask mask.png --max-size 0 --out est_max0
