@@ -38,6 +38,7 @@ mod pipeline;
 pub mod plot;
 mod prepare;
 mod search;
+mod sun;
 mod synth;
 pub mod transport;
 
@@ -51,4 +52,5 @@ pub use prepare::{PrecomputeConfig, Stage, volume_info};
 pub use search::{
     HistoryEntry, Progress, Range, SearchConfig, SearchResult, emd_similarity, search,
 };
+pub use sun::{FitRanges, SunEstimate, SunSearchConfig, SunStage, angles_of, estimate_sun};
 pub use synth::{SynthCase, SynthFiles, SynthSpec, framing_camera, synth_case, write_synth_case};

@@ -49,6 +49,8 @@ pub struct Timings {
     pub load: f64,
     /// Finding the cloud and the sky in the photo.
     pub photo: f64,
+    /// Estimating the sun's direction (0 when the scene gives it).
+    pub sun_search: f64,
     /// The sun depth lattice.
     pub sun_depth: f64,
     /// The view samples.
@@ -104,6 +106,8 @@ pub struct EstimateReport {
     pub mask: &'static str,
     /// `"scene"` or `"photo"`.
     pub sky: &'static str,
+    /// How the sun's direction was estimated, when it was (`null` when the scene gave it).
+    pub sun: Option<crate::SunEstimate>,
 }
 
 fn scene_error(e: cloudfit_scene::SceneError) -> EstimateError {
@@ -191,12 +195,8 @@ pub fn run_estimate(
         .resolve_size(Some(photo.size()))
         .map_err(scene_error)?;
     check_outputs(job, &scene)?;
-    let Some(sun_direction) = scene.sun.direction else {
-        return Err(EstimateError::Input(format!(
-            "{}: the sun has no direction; give \"direction\" or \"azimuth_deg\" and \"elevation_deg\"",
-            job.scene.display()
-        )));
-    };
+    // Without a direction in the scene (or when asked), the sun's direction is estimated too.
+    let given_sun = scene.sun.direction.filter(|_| !job.search.estimate_sun);
     timings.load = start.elapsed().as_secs_f64();
 
     // The working image.
@@ -240,8 +240,49 @@ pub fn run_estimate(
     timings.photo = t.elapsed().as_secs_f64();
 
     // Precompute once.
-    let t = Instant::now();
     let stage = Stage::new(&scene, w, h, work_sky, &job.precompute)?;
+    let (sun_direction, sun_estimate) = match given_sun {
+        Some(direction) => (direction, None),
+        None => {
+            let t = Instant::now();
+            let linear = decode(&work_photo.codes);
+            let config = &job.search;
+            let ranges = crate::FitRanges {
+                extinction: config.extinction,
+                albedo: config.albedo,
+                ambient: config.ambient,
+                air_depth: crate::Range::new(
+                    config.air.min * stage.air_distance,
+                    config.air.max * stage.air_distance,
+                ),
+            };
+            let estimate = crate::estimate_sun(
+                &stage,
+                &linear,
+                &work_mask,
+                &stage.sky_image(),
+                &ranges,
+                &config.sun,
+                &mut |step, total| {
+                    progress(&Progress {
+                        phase: "sun",
+                        step,
+                        total,
+                        best: f64::NAN,
+                    })
+                },
+            )
+            .map_err(|e| match e {
+                EstimateError::Input(message) => {
+                    EstimateError::Input(format!("{}: {message}", job.photo.display()))
+                }
+                other => other,
+            })?;
+            timings.sun_search = t.elapsed().as_secs_f64();
+            (DVec3::from_array(estimate.direction), Some(estimate))
+        }
+    };
+    let t = Instant::now();
     let sun_depth = stage.sun_depth(sun_direction, &job.precompute.sun)?;
     timings.sun_depth = t.elapsed().as_secs_f64();
     let t = Instant::now();
@@ -286,15 +327,28 @@ pub fn run_estimate(
         .iter()
         .map(|&p| sky_image[p as usize])
         .collect();
-    let result: SearchResult = search(
-        &samples,
-        &sky_per_cloud,
-        target,
-        stage.sun_color,
-        stage.air_distance,
-        &search_config,
-        progress,
-    )?;
+    let result: SearchResult = if sun_estimate.is_some() {
+        crate::search::search_pixels(
+            &samples,
+            &sky_per_cloud,
+            &decode(&work_photo.codes),
+            &work_mask,
+            target,
+            stage.sun_color,
+            stage.air_distance,
+            &search_config,
+        )?
+    } else {
+        search(
+            &samples,
+            &sky_per_cloud,
+            target,
+            stage.sun_color,
+            stage.air_distance,
+            &search_config,
+            progress,
+        )?
+    };
     timings.ga = result.ga_seconds;
     timings.refine = result.refine_seconds;
 
@@ -341,8 +395,18 @@ pub fn run_estimate(
             "automatic"
         },
         sky: if sky_from_photo { "photo" } else { "scene" },
+        sun: sun_estimate,
     };
-    write_outputs(job, &photo, &full_mask, &full_stage, &image, &result)?;
+    let estimated_sun = report.sun.as_ref().map(|_| sun_direction);
+    write_outputs(
+        job,
+        &photo,
+        &full_mask,
+        &full_stage,
+        &image,
+        &result,
+        estimated_sun,
+    )?;
     timings.write = t.elapsed().as_secs_f64();
     timings.total = start.elapsed().as_secs_f64();
     let report = EstimateReport { timings, ..report };
@@ -393,12 +457,13 @@ fn write_outputs(
     stage: &Stage,
     image: &Image,
     result: &SearchResult,
+    estimated_sun: Option<DVec3>,
 ) -> Result<(), EstimateError> {
     let dir = &job.out_dir;
     std::fs::create_dir_all(dir)
         .map_err(|e| EstimateError::Setup(format!("{}: cannot create: {e}", dir.display())))?;
     let (w, h) = (image.width, image.height);
-    cloudfit_scene::write_params(&dir.join("params.json"), &result.params, None)
+    cloudfit_scene::write_params(&dir.join("params.json"), &result.params, estimated_sun)
         .map_err(scene_error)?;
     cloudfit_scene::write_png_linear(&dir.join("render.png"), w, h, &image.pixels)
         .map_err(scene_error)?;

@@ -32,7 +32,7 @@ impl Range {
         v.clamp(self.min, self.max)
     }
 
-    fn width(&self) -> f64 {
+    pub(crate) fn width(&self) -> f64 {
         self.max - self.min
     }
 }
@@ -93,6 +93,11 @@ pub struct SearchConfig {
     /// The evaluator's shortcuts.
     #[serde(skip)]
     pub evaluator: EvaluatorConfig,
+    /// Estimate the sun's direction even when the scene gives one (it is always estimated when
+    /// the scene gives none).
+    pub estimate_sun: bool,
+    /// The sun-direction search.
+    pub sun: crate::SunSearchConfig,
 }
 
 impl SearchConfig {
@@ -140,6 +145,8 @@ impl SearchConfig {
             fit_sky_level: false,
             paper_coding: false,
             evaluator: EvaluatorConfig::default(),
+            estimate_sun: false,
+            sun: crate::SunSearchConfig::default(),
         }
     }
 }
@@ -768,4 +775,80 @@ fn visible_pixels(
         })
         .map(|i| i as u32)
         .collect()
+}
+
+/// The estimate when the sun's direction was estimated: the photo is then matched pixel by
+/// pixel ([`crate::sun`]), so the parameters come from the pixel fit on the full precomputation
+/// at the estimated direction, and eq. 5 is reported at them.
+///
+/// `photo` is the photo's linear radiance over the whole image, `photo_mask` its cloud pixels.
+///
+/// # Errors
+/// [`EstimateError::Input`] when too few of the photo's cloud pixels see the volume's cloud.
+#[allow(clippy::too_many_arguments)]
+pub fn search_pixels(
+    samples: &ViewSamples,
+    sky_per_cloud_pixel: &[[f32; 3]],
+    photo: &[[f32; 3]],
+    photo_mask: &[bool],
+    target: [ChannelHistogram; 3],
+    sun_color: [f64; 3],
+    air_distance: f64,
+    config: &SearchConfig,
+) -> Result<SearchResult, EstimateError> {
+    let start = Instant::now();
+    let ranges = crate::FitRanges {
+        extinction: config.extinction,
+        albedo: config.albedo,
+        ambient: config.ambient,
+        air_depth: Range::new(config.air.min * air_distance, config.air.max * air_distance),
+    };
+    let (params, evaluations) = crate::sun::fit_pixels(
+        samples,
+        sky_per_cloud_pixel,
+        photo,
+        photo_mask,
+        sun_color,
+        air_distance,
+        &ranges,
+        &config.sun,
+    )?;
+    let base = Objective {
+        target,
+        sky: [Vec::new(), Vec::new(), Vec::new()],
+        sun_color,
+        air_distance,
+        air: config.air,
+        metric: Metric::Similarity,
+    };
+    let objective = objective_for(
+        &base,
+        sky_per_cloud_pixel,
+        None,
+        config.air,
+        Metric::Similarity,
+    );
+    let terms = Evaluator::new(samples, config.evaluator).terms(params.extinction);
+    let channel_similarity = [0, 1, 2].map(|c| {
+        objective.channel_similarity_at(
+            &terms,
+            params.albedo,
+            params.ambient,
+            c,
+            params.air_extinction[c],
+        )
+    });
+    let seconds = start.elapsed().as_secs_f64();
+    Ok(SearchResult {
+        params,
+        similarity: channel_similarity.iter().sum::<f64>() / 3.0,
+        channel_similarity,
+        history: Vec::new(),
+        generations: 0,
+        stop_reason: "the sun's direction was estimated: parameters from the pixel fit".into(),
+        evaluations,
+        distinct_extinctions: evaluations,
+        ga_seconds: 0.0,
+        refine_seconds: seconds,
+    })
 }

@@ -1,0 +1,949 @@
+//! Estimating the sun's direction when the scene does not give it (the paper's future work,
+//! its section 7).
+//!
+//! A histogram cannot tell where the sun is: lighting a cloud from the left or from the right
+//! gives nearly the same colours, only in other places. So this search compares the photo with
+//! the render pixel by pixel, over a stratified subset of the photo's cloud pixels, which needs
+//! a photo of the volume's own cloud seen by the scene's camera (a synthetic photo, or a volume
+//! built to match the photo).
+//!
+//! For one sun direction and one extinction, the seen radiance of eq. 1 and 4 is, per channel,
+//! `I - I_sky = T (albedo * I_l A_p + ambient * I_l B_p + I_sky (E_p - 1))` with the air's
+//! transmittance `T = e^(-kappa_s d_c)`, linear in (albedo, ambient) for a fixed `T` and in `T`
+//! for fixed (albedo, ambient). So the best albedo, ambient and air extinctions for that
+//! direction and extinction come from a few closed-form least-squares steps on ten sums per
+//! channel; a 1D search finds the extinction; and only the sun direction is searched in earnest:
+//! first over an even spread of directions over the sky with a coarse sun lattice, then by
+//! Nelder-Mead from the best few with a finer one. The view rays are marched once
+//! ([`ViewPaths`]); each direction costs one sun lattice and one lookup along the kept paths.
+
+use std::time::Instant;
+
+use cloudfit_integrator::{CloudTerms, Evaluator, EvaluatorConfig, Params};
+use cloudfit_lightpath::{SunDepthConfig, ViewConfig, ViewPaths, ViewSamples};
+use glam::DVec3;
+use serde::Serialize;
+
+use crate::{EstimateError, Range, Stage};
+
+/// One Nelder-Mead stage of the sun-direction search.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SunStage {
+    /// The sun lattice of this stage.
+    #[serde(skip)]
+    pub lattice: SunDepthConfig,
+    /// Directions refined: the best ones found so far, at least twice the previous stage's
+    /// spacing apart.
+    pub starts: usize,
+    /// Direction evaluations per start.
+    pub evaluations: usize,
+    /// Edge of the first simplex, in degrees.
+    pub step_deg: f64,
+}
+
+/// Settings of the sun-direction search.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SunSearchConfig {
+    /// Cloud pixels compared (a stratified subset of the photo's cloud pixels).
+    pub pixels: usize,
+    /// Directions tried first, spread evenly (by solid angle) over the sky between the two
+    /// elevation bounds.
+    pub coarse_directions: usize,
+    /// Lowest elevation searched, in degrees.
+    pub min_elevation_deg: f64,
+    /// Highest elevation searched, in degrees.
+    pub max_elevation_deg: f64,
+    /// Longest view segment of the kept paths, in voxels.
+    pub view_step: f64,
+    /// Sun lattice of the coarse directions.
+    #[serde(skip)]
+    pub coarse_sun: SunDepthConfig,
+    /// The refinements after the coarse spread, each from the best of the one before, usually
+    /// on finer lattices.
+    pub stages: Vec<SunStage>,
+    /// Cloud pixels of the final pixel fit, on the full precomputation at the direction found.
+    pub final_pixels: usize,
+}
+
+impl Default for SunSearchConfig {
+    fn default() -> Self {
+        Self {
+            pixels: 2500,
+            coarse_directions: 48,
+            min_elevation_deg: 0.0,
+            max_elevation_deg: 90.0,
+            view_step: 0.5,
+            coarse_sun: SunDepthConfig {
+                lattice_spacing: 1.5,
+                substeps: 1,
+                near_field: 0.0,
+            },
+            stages: vec![
+                SunStage {
+                    lattice: SunDepthConfig {
+                        lattice_spacing: 1.0,
+                        substeps: 1,
+                        near_field: 0.0,
+                    },
+                    starts: 2,
+                    evaluations: 24,
+                    step_deg: 10.0,
+                },
+                SunStage {
+                    lattice: SunDepthConfig {
+                        lattice_spacing: 0.5,
+                        substeps: 1,
+                        near_field: 1.0,
+                    },
+                    starts: 1,
+                    evaluations: 14,
+                    step_deg: 1.5,
+                },
+            ],
+            final_pixels: 30_000,
+        }
+    }
+}
+
+/// The sun direction found, with what it took.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SunEstimate {
+    /// How it was found, in words.
+    pub method: String,
+    /// Unit vector toward the sun.
+    pub direction: [f64; 3],
+    /// Its azimuth in degrees, in the scene file's convention (0 toward +z, 90 toward +x).
+    pub azimuth_deg: f64,
+    /// Its elevation in degrees above the horizontal plane.
+    pub elevation_deg: f64,
+    /// The other parameters of the pixel fit at that direction (the estimate proper comes from
+    /// the histogram search that follows).
+    pub pixel_fit: Params,
+    /// Root mean square of the pixel fit's residual, linear radiance.
+    pub rms_residual: f64,
+    /// Pixels compared.
+    pub pixels: usize,
+    /// Sun directions evaluated (each one sun lattice).
+    pub directions_evaluated: usize,
+    /// Seconds spent.
+    pub seconds: f64,
+}
+
+/// The ranges the pixel fit keeps to.
+#[derive(Clone, Copy, Debug)]
+pub struct FitRanges {
+    /// Extinction.
+    pub extinction: Range,
+    /// Albedo.
+    pub albedo: Range,
+    /// Ambient.
+    pub ambient: Range,
+    /// Air extinction (times the air distance: optical depth).
+    pub air_depth: Range,
+}
+
+/// Azimuth and elevation in degrees of a unit vector (the scene's convention).
+pub fn angles_of(direction: DVec3) -> (f64, f64) {
+    let d = direction.normalize();
+    let azimuth = d.x.atan2(d.z).to_degrees();
+    let elevation = d.y.clamp(-1.0, 1.0).asin().to_degrees();
+    (azimuth, elevation)
+}
+
+/// `count` directions spread evenly by solid angle over the band of elevations (a Fibonacci
+/// spiral in `sin(elevation)`).
+fn spread_directions(count: usize, min_elevation_deg: f64, max_elevation_deg: f64) -> Vec<DVec3> {
+    let lo = min_elevation_deg.to_radians().sin();
+    let hi = max_elevation_deg.to_radians().sin();
+    let golden_angle = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..count)
+        .map(|i| {
+            let y = lo + (hi - lo) * (i as f64 + 0.5) / count as f64;
+            let r = (1.0 - y * y).max(0.0).sqrt();
+            let phi = golden_angle * i as f64;
+            DVec3::new(r * phi.sin(), y, r * phi.cos())
+        })
+        .collect()
+}
+
+/// The photo's side of the pixel fit: per compared pixel, the photo's linear radiance and the
+/// sky behind it.
+struct PixelData {
+    photo: Vec<[f32; 3]>,
+    sky: Vec<[f32; 3]>,
+}
+
+/// Sums of products over the pixels, per channel, of the data `r = I - I_sky` and the model's
+/// three regressors `a = I_l A_p`, `b = I_l B_p`, `e = I_sky (E_p - 1)`.
+#[derive(Clone, Copy, Debug, Default)]
+struct ChannelSums {
+    aa: f64,
+    bb: f64,
+    ee: f64,
+    ab: f64,
+    ae: f64,
+    be: f64,
+    ra: f64,
+    rb: f64,
+    re: f64,
+    rr: f64,
+}
+
+impl ChannelSums {
+    /// The squared residual at (albedo, ambient, transmittance).
+    fn residual(&self, albedo: f64, ambient: f64, t: f64) -> f64 {
+        let linear = albedo * self.ra + ambient * self.rb + self.re;
+        let quadratic = albedo * albedo * self.aa
+            + ambient * ambient * self.bb
+            + self.ee
+            + 2.0 * (albedo * ambient * self.ab + albedo * self.ae + ambient * self.be);
+        self.rr - 2.0 * t * linear + t * t * quadratic
+    }
+}
+
+/// The best (albedo, ambient, transmittance per channel) for the sums, and the squared
+/// residual there. For a given (albedo, ambient), each channel's transmittance has a closed form
+/// (clamped to its range); what remains is a smooth function of two variables, minimised by
+/// Nelder-Mead from the per-channel unconstrained least squares.
+fn fit_linear(sums: &[ChannelSums; 3], ranges: &FitRanges) -> (f64, f64, [f64; 3], f64) {
+    let t_lo = (-ranges.air_depth.max).exp();
+    let t_hi = (-ranges.air_depth.min).exp();
+    let best_t = |albedo: f64, ambient: f64| -> [f64; 3] {
+        [0, 1, 2].map(|c| {
+            let s = &sums[c];
+            let linear = albedo * s.ra + ambient * s.rb + s.re;
+            let quadratic = albedo * albedo * s.aa
+                + ambient * ambient * s.bb
+                + s.ee
+                + 2.0 * (albedo * ambient * s.ab + albedo * s.ae + ambient * s.be);
+            if quadratic > 0.0 {
+                (linear / quadratic).clamp(t_lo, t_hi)
+            } else {
+                t_hi
+            }
+        })
+    };
+    let (albedo_range, ambient_range) = (ranges.albedo, ranges.ambient);
+    let residual = |x: [f64; 2]| -> f64 {
+        let albedo = x[0].clamp(albedo_range.min, albedo_range.max);
+        let ambient = x[1].clamp(ambient_range.min, ambient_range.max);
+        let t = best_t(albedo, ambient);
+        let inside: f64 = (0..3)
+            .map(|c| sums[c].residual(albedo, ambient, t[c]))
+            .sum();
+        // Outside the box: the value at its edge plus a pull back in.
+        let outside = (x[0] - albedo).powi(2) + (x[1] - ambient).powi(2);
+        inside + outside * (1.0 + sums.iter().map(|s| s.rr).sum::<f64>())
+    };
+    // Start: each channel's unconstrained least squares of r = u a + v b + T e gives
+    // albedo = u / T and ambient = v / T; their mean over the channels.
+    let mut start = [0.0; 2];
+    let mut counted = 0.0;
+    for s in sums {
+        let m = [[s.aa, s.ab, s.ae], [s.ab, s.bb, s.be], [s.ae, s.be, s.ee]];
+        if let Some([u, v, t]) = solve3(m, [s.ra, s.rb, s.re])
+            && t > 1e-6
+        {
+            start[0] += u / t;
+            start[1] += v / t;
+            counted += 1.0;
+        }
+    }
+    let start = if counted > 0.0 {
+        [
+            (start[0] / counted).clamp(albedo_range.min, albedo_range.max),
+            (start[1] / counted).clamp(ambient_range.min, ambient_range.max),
+        ]
+    } else {
+        [
+            0.5 * (albedo_range.min + albedo_range.max),
+            0.5 * (ambient_range.min + ambient_range.max),
+        ]
+    };
+    let scale = albedo_range.width().max(ambient_range.width()).max(1e-6);
+    let (x, value) = nelder_mead_2d(residual, start, 0.05 * scale, 400, 1e-9 * scale);
+    let albedo = x[0].clamp(albedo_range.min, albedo_range.max);
+    let ambient = x[1].clamp(ambient_range.min, ambient_range.max);
+    (albedo, ambient, best_t(albedo, ambient), value.max(0.0))
+}
+
+/// Solves the 3x3 system `m x = rhs` by Cramer's rule; `None` when it is singular.
+fn solve3(m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<[f64; 3]> {
+    let det = |m: [[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(m);
+    let size = m.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
+    if d.is_nan() || d.abs() <= 1e-14 * size.powi(3) {
+        return None;
+    }
+    Some([0, 1, 2].map(|col| {
+        let mut replaced = m;
+        for row in 0..3 {
+            replaced[row][col] = rhs[row];
+        }
+        det(replaced) / d
+    }))
+}
+
+/// Nelder-Mead on a function of two variables from `start` with an initial simplex of edge
+/// `step`, until the simplex is smaller than `tolerance` or `max_evaluations` are spent.
+/// Returns the best point and its value.
+fn nelder_mead_2d(
+    mut f: impl FnMut([f64; 2]) -> f64,
+    start: [f64; 2],
+    step: f64,
+    max_evaluations: usize,
+    tolerance: f64,
+) -> ([f64; 2], f64) {
+    let mut simplex: Vec<([f64; 2], f64)> = [
+        start,
+        [start[0] + step, start[1]],
+        [start[0], start[1] + step],
+    ]
+    .into_iter()
+    .map(|x| (x, f(x)))
+    .collect();
+    let mut spent = 3;
+    while spent < max_evaluations {
+        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let size = (1..3)
+            .map(|i| {
+                (simplex[i].0[0] - simplex[0].0[0])
+                    .abs()
+                    .max((simplex[i].0[1] - simplex[0].0[1]).abs())
+            })
+            .fold(0.0, f64::max);
+        if size < tolerance {
+            break;
+        }
+        let centroid = [0, 1].map(|a| 0.5 * (simplex[0].0[a] + simplex[1].0[a]));
+        let worst = simplex[2];
+        let along = |t: f64| [0, 1].map(|a| centroid[a] + t * (worst.0[a] - centroid[a]));
+        let reflected = along(-1.0);
+        let fr = f(reflected);
+        spent += 1;
+        if fr < simplex[0].1 {
+            let expanded = along(-2.0);
+            let fe = f(expanded);
+            spent += 1;
+            simplex[2] = if fe < fr {
+                (expanded, fe)
+            } else {
+                (reflected, fr)
+            };
+        } else if fr < simplex[1].1 {
+            simplex[2] = (reflected, fr);
+        } else {
+            let contracted = if fr < worst.1 {
+                along(-0.5)
+            } else {
+                along(0.5)
+            };
+            let fc = f(contracted);
+            spent += 1;
+            if fc < worst.1.min(fr) {
+                simplex[2] = (contracted, fc);
+            } else {
+                let best = simplex[0].0;
+                for vertex in simplex.iter_mut().skip(1) {
+                    let x = [0, 1].map(|a| best[a] + 0.5 * (vertex.0[a] - best[a]));
+                    *vertex = (x, f(x));
+                    spent += 1;
+                }
+            }
+        }
+    }
+    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+    simplex[0]
+}
+
+/// The pixel fit at one extinction.
+#[derive(Clone, Copy, Debug)]
+struct Fit {
+    extinction: f64,
+    albedo: f64,
+    ambient: f64,
+    transmittance: [f64; 3],
+    residual: f64,
+}
+
+fn sums_for(terms: &CloudTerms, data: &PixelData, sun_color: [f64; 3]) -> [ChannelSums; 3] {
+    let mut sums = [ChannelSums::default(); 3];
+    for (c, s) in sums.iter_mut().enumerate() {
+        for i in 0..data.photo.len() {
+            let sky = f64::from(data.sky[i][c]);
+            let r = f64::from(data.photo[i][c]) - sky;
+            let a = sun_color[c] * f64::from(terms.sun[i]);
+            let b = sun_color[c] * f64::from(terms.ambient[i]);
+            let e = sky * (f64::from(terms.transmittance[i]) - 1.0);
+            s.aa += a * a;
+            s.bb += b * b;
+            s.ee += e * e;
+            s.ab += a * b;
+            s.ae += a * e;
+            s.be += b * e;
+            s.ra += r * a;
+            s.rb += r * b;
+            s.re += r * e;
+            s.rr += r * r;
+        }
+    }
+    sums
+}
+
+/// The best pixel fit over the extinction range for one set of view samples: a scan of `scan`
+/// points over the range (or over a bracket of a tenth of the range around `around`), then
+/// `steps` golden-section steps around the best point of the scan.
+fn fit_extinction(
+    evaluator: &Evaluator<'_>,
+    data: &PixelData,
+    sun_color: [f64; 3],
+    ranges: &FitRanges,
+    scan: usize,
+    steps: usize,
+    around: Option<f64>,
+) -> Fit {
+    let at = |extinction: f64| -> Fit {
+        let terms = evaluator.terms(extinction);
+        let sums = sums_for(&terms, data, sun_color);
+        let (albedo, ambient, transmittance, residual) = fit_linear(&sums, ranges);
+        Fit {
+            extinction,
+            albedo,
+            ambient,
+            transmittance,
+            residual,
+        }
+    };
+    let range = ranges.extinction;
+    let (lo, hi) = match around {
+        Some(centre) => {
+            let half = 0.05 * range.width();
+            (
+                (centre - half).max(range.min),
+                (centre + half).min(range.max),
+            )
+        }
+        None => (range.min, range.max),
+    };
+    let n = scan.max(2);
+    let grid: Vec<f64> = (0..n)
+        .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
+        .collect();
+    let scanned: Vec<Fit> = grid.iter().map(|&k| at(k)).collect();
+    let best_idx = (0..n)
+        .min_by(|&a, &b| scanned[a].residual.total_cmp(&scanned[b].residual))
+        .unwrap_or(0);
+    let mut best = scanned[best_idx];
+    let (mut lo, mut hi) = (
+        grid[best_idx.saturating_sub(1)],
+        grid[(best_idx + 1).min(n - 1)],
+    );
+    let ratio = (5f64.sqrt() - 1.0) / 2.0;
+    let mut x1 = hi - ratio * (hi - lo);
+    let mut x2 = lo + ratio * (hi - lo);
+    let (mut f1, mut f2) = (at(x1), at(x2));
+    for _ in 0..steps {
+        if f1.residual < f2.residual {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - ratio * (hi - lo);
+            f1 = at(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + ratio * (hi - lo);
+            f2 = at(x2);
+        }
+    }
+    for candidate in [f1, f2] {
+        if candidate.residual < best.residual {
+            best = candidate;
+        }
+    }
+    best
+}
+
+/// The pixels compared: the photo's cloud pixels, none clipped in any channel, a stratified
+/// subset of at most `max` (row-major indices, increasing).
+fn usable_pixels(photo: &[[f32; 3]], photo_mask: &[bool], max: usize) -> Vec<u32> {
+    let usable: Vec<u32> = (0..photo_mask.len().min(photo.len()))
+        .filter(|&p| photo_mask[p] && photo[p].iter().all(|&v| v < 0.999))
+        .map(|p| p as u32)
+        .collect();
+    if usable.len() <= max.max(1) {
+        return usable;
+    }
+    let stride = usable.len() as f64 / max.max(1) as f64;
+    (0..max.max(1))
+        .map(|i| usable[(((i as f64 + 0.5) * stride) as usize).min(usable.len() - 1)])
+        .collect()
+}
+
+/// The pixel fit of every other parameter on full view samples (at a known or estimated sun):
+/// the extinction by a scan and a golden-section search, albedo, ambient and air in closed
+/// form, over at most [`SunSearchConfig::final_pixels`] of the photo's unclipped cloud pixels
+/// that the render sees too. Returns the parameters and the extinctions tried.
+///
+/// # Errors
+/// [`EstimateError::Input`] when fewer than 50 pixels are usable.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn fit_pixels(
+    samples: &ViewSamples,
+    sky_per_cloud_pixel: &[[f32; 3]],
+    photo: &[[f32; 3]],
+    photo_mask: &[bool],
+    sun_color: [f64; 3],
+    air_distance: f64,
+    ranges: &FitRanges,
+    config: &SunSearchConfig,
+) -> Result<(Params, usize), EstimateError> {
+    let wanted = usable_pixels(photo, photo_mask, usize::MAX);
+    let mut is_wanted = vec![false; photo.len()];
+    for &p in &wanted {
+        is_wanted[p as usize] = true;
+    }
+    let candidates: Vec<u32> = (0..samples.cloud_pixel_count() as u32)
+        .filter(|&i| is_wanted[samples.cloud_pixels()[i as usize] as usize])
+        .collect();
+    if candidates.len() < 50 {
+        return Err(EstimateError::Input(format!(
+            "only {} of the photo's cloud pixels see the volume's cloud: too few to fit",
+            candidates.len()
+        )));
+    }
+    let subset: Vec<u32> = if candidates.len() > config.final_pixels.max(1) {
+        let stride = candidates.len() as f64 / config.final_pixels.max(1) as f64;
+        (0..config.final_pixels.max(1))
+            .map(|i| candidates[(((i as f64 + 0.5) * stride) as usize).min(candidates.len() - 1)])
+            .collect()
+    } else {
+        candidates
+    };
+    let data = PixelData {
+        photo: subset
+            .iter()
+            .map(|&i| photo[samples.cloud_pixels()[i as usize] as usize])
+            .collect(),
+        sky: subset
+            .iter()
+            .map(|&i| sky_per_cloud_pixel[i as usize])
+            .collect(),
+    };
+    let evaluator = Evaluator::with_subset(samples, subset, EvaluatorConfig::default());
+    let fit = fit_extinction(&evaluator, &data, sun_color, ranges, 9, 24, None);
+    let air_distance = air_distance.max(1e-300);
+    Ok((
+        Params {
+            extinction: fit.extinction,
+            albedo: fit.albedo,
+            ambient: fit.ambient,
+            air_extinction: fit
+                .transmittance
+                .map(|t| -t.max(1e-300).ln() / air_distance),
+        },
+        9 + 24 + 2,
+    ))
+}
+
+/// Estimates the sun's direction from the photo's pixels.
+///
+/// `photo` holds the photo's linear radiance at the stage's image size, `photo_mask` its cloud
+/// pixels (row major), `sky` the sky behind every pixel; `ranges` bound the other parameters.
+///
+/// # Errors
+/// [`EstimateError::Input`] when too few of the photo's cloud pixels see the volume's cloud, or
+/// [`EstimateError::Setup`] when a precomputation fails.
+pub fn estimate_sun(
+    stage: &Stage,
+    photo: &[[f32; 3]],
+    photo_mask: &[bool],
+    sky: &[[f32; 3]],
+    ranges: &FitRanges,
+    config: &SunSearchConfig,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<SunEstimate, EstimateError> {
+    let start = Instant::now();
+    // The photo's cloud pixels that are not clipped in any channel, a stratified subset.
+    let chosen = usable_pixels(photo, photo_mask, config.pixels);
+    let medium = stage.medium();
+    let paths = ViewPaths::new(
+        &medium,
+        &stage.camera,
+        &chosen,
+        &ViewConfig {
+            step: config.view_step,
+        },
+    )
+    .map_err(|e| EstimateError::Setup(e.to_string()))?;
+    let kept = paths.cloud_pixels();
+    if kept.len() < 50 {
+        return Err(EstimateError::Input(format!(
+            "only {} of the photo's cloud pixels see the volume's cloud: the sun's direction cannot be estimated (check the camera, or give sun.direction)",
+            kept.len()
+        )));
+    }
+    let data = PixelData {
+        photo: kept.iter().map(|&p| photo[p as usize]).collect(),
+        sky: kept.iter().map(|&p| sky[p as usize]).collect(),
+    };
+    let sun_color = stage.sun_color;
+    let mut evaluated = 0usize;
+    let total_steps = config.coarse_directions
+        + config
+            .stages
+            .iter()
+            .map(|st| st.starts * st.evaluations)
+            .sum::<usize>();
+    // One direction: its lattice, the sun depths along the kept paths, the best extinction
+    // (a full scan, or a bracket around a nearby direction's best).
+    let mut evaluate = |direction: DVec3,
+                        lattice: &SunDepthConfig,
+                        around: Option<f64>|
+     -> Result<Fit, EstimateError> {
+        let sun = stage.sun_depth(direction, lattice)?;
+        let samples = paths.samples(&stage.grid, &sun);
+        let evaluator = Evaluator::new(&samples, EvaluatorConfig::default());
+        evaluated += 1;
+        progress(evaluated, total_steps);
+        Ok(match around {
+            None => fit_extinction(&evaluator, &data, sun_color, ranges, 6, 10, None),
+            Some(_) => fit_extinction(&evaluator, &data, sun_color, ranges, 3, 10, around),
+        })
+    };
+
+    // Coarse: an even spread over the sky.
+    let coarse = spread_directions(
+        config.coarse_directions.max(1),
+        config.min_elevation_deg,
+        config.max_elevation_deg,
+    );
+    let mut ranked: Vec<(DVec3, Fit)> = Vec::with_capacity(coarse.len());
+    for &direction in &coarse {
+        let fit = evaluate(direction, &config.coarse_sun, None)?;
+        ranked.push((direction, fit));
+    }
+    // Mean angular spacing of the spread, in radians.
+    let band = (config.max_elevation_deg.to_radians().sin()
+        - config.min_elevation_deg.to_radians().sin())
+    .abs()
+    .max(1e-6);
+    let mut spacing = (2.0 * std::f64::consts::PI * band / coarse.len().max(1) as f64).sqrt();
+    let (min_y, max_y) = (
+        config.min_elevation_deg.to_radians().sin(),
+        config.max_elevation_deg.to_radians().sin(),
+    );
+    for sun_stage in &config.stages {
+        ranked.sort_by(|a, b| a.1.residual.total_cmp(&b.1.residual));
+        let mut starts: Vec<(DVec3, Fit)> = Vec::new();
+        for candidate in &ranked {
+            if starts.len() >= sun_stage.starts.max(1) {
+                break;
+            }
+            if starts
+                .iter()
+                .all(|s| s.0.angle_between(candidate.0) > 2.0 * spacing)
+            {
+                starts.push(*candidate);
+            }
+        }
+        let mut refined: Vec<(DVec3, Fit)> = Vec::new();
+        for (start_direction, start_fit) in starts {
+            let axis_a = start_direction
+                .cross(DVec3::Y)
+                .try_normalize()
+                .unwrap_or(DVec3::X);
+            let axis_b = axis_a.cross(start_direction);
+            // A point of the plane tangent at the start, as a direction inside the band.
+            let direction_at = |x: [f64; 2]| -> DVec3 {
+                let d = (start_direction + axis_a * x[0] + axis_b * x[1]).normalize();
+                let y = d.y.clamp(min_y, max_y);
+                let r = (1.0 - y * y).max(0.0).sqrt();
+                let horizontal = DVec3::new(d.x, 0.0, d.z)
+                    .try_normalize()
+                    .unwrap_or(DVec3::Z);
+                DVec3::new(horizontal.x * r, y, horizontal.z * r)
+            };
+            let mut failure: Option<EstimateError> = None;
+            // The start's residual came from another lattice: compare within this stage only.
+            let mut best: Option<(DVec3, Fit)> = None;
+            let mut last_extinction = start_fit.extinction;
+            let step = sun_stage.step_deg.to_radians();
+            nelder_mead_2d(
+                |x| {
+                    if failure.is_some() {
+                        return f64::INFINITY;
+                    }
+                    let direction = direction_at(x);
+                    match evaluate(direction, &sun_stage.lattice, Some(last_extinction)) {
+                        Ok(fit) => {
+                            last_extinction = fit.extinction;
+                            if best.is_none_or(|b| fit.residual < b.1.residual) {
+                                best = Some((direction, fit));
+                            }
+                            fit.residual
+                        }
+                        Err(e) => {
+                            failure = Some(e);
+                            f64::INFINITY
+                        }
+                    }
+                },
+                [0.0, 0.0],
+                step,
+                sun_stage.evaluations,
+                1e-5,
+            );
+            if let Some(e) = failure {
+                return Err(e);
+            }
+            refined.push(best.unwrap_or((start_direction, start_fit)));
+        }
+        ranked = refined;
+        spacing = sun_stage.step_deg.to_radians();
+    }
+    ranked.sort_by(|a, b| a.1.residual.total_cmp(&b.1.residual));
+    let Some(&(direction, fit)) = ranked.first() else {
+        return Err(EstimateError::Search(
+            "the sun search evaluated nothing".into(),
+        ));
+    };
+    let (azimuth_deg, elevation_deg) = angles_of(direction);
+    let air_distance = stage.air_distance.max(1e-300);
+    Ok(SunEstimate {
+        method: format!(
+            "pixel-wise least squares over {} cloud pixels: {} directions spread over elevations {}..{} deg (sun lattice {} voxels), then Nelder-Mead {}",
+            kept.len(),
+            coarse.len(),
+            config.min_elevation_deg,
+            config.max_elevation_deg,
+            config.coarse_sun.lattice_spacing,
+            config
+                .stages
+                .iter()
+                .map(|st| format!(
+                    "from the best {} ({} evaluations, lattice {} voxels)",
+                    st.starts, st.evaluations, st.lattice.lattice_spacing
+                ))
+                .collect::<Vec<_>>()
+                .join(", then ")
+        ),
+        direction: direction.to_array(),
+        azimuth_deg,
+        elevation_deg,
+        pixel_fit: Params {
+            extinction: fit.extinction,
+            albedo: fit.albedo,
+            ambient: fit.ambient,
+            air_extinction: fit
+                .transmittance
+                .map(|t| -t.max(1e-300).ln() / air_distance),
+        },
+        rms_residual: (fit.residual / (3 * kept.len()) as f64).sqrt(),
+        pixels: kept.len(),
+        directions_evaluated: evaluated,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cloudfit_scene::sun_direction_from_angles as direction_from_angles;
+
+    #[test]
+    fn angles_round_trip() {
+        for (az, el) in [(0.0, 30.0), (90.0, 10.0), (-135.0, 60.0), (170.0, 85.0)] {
+            let (a, e) = angles_of(direction_from_angles(az, el));
+            assert!(
+                (a - az).abs() < 1e-9 && (e - el).abs() < 1e-9,
+                "{az} {el}: {a} {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn spread_covers_the_band_evenly() {
+        let dirs = spread_directions(64, 0.0, 90.0);
+        assert_eq!(dirs.len(), 64);
+        assert!(
+            dirs.iter()
+                .all(|d| (d.length() - 1.0).abs() < 1e-12 && d.y >= 0.0)
+        );
+        // Every direction of the hemisphere lies within 20 degrees of one of them.
+        for az in (0..360).step_by(15) {
+            for el in (0..=90).step_by(10) {
+                let probe = direction_from_angles(f64::from(az), f64::from(el));
+                let nearest = dirs
+                    .iter()
+                    .map(|d| d.angle_between(probe).to_degrees())
+                    .fold(f64::INFINITY, f64::min);
+                assert!(nearest < 20.0, "{az} {el}: {nearest}");
+            }
+        }
+    }
+
+    #[test]
+    fn linear_fit_recovers_exact_data() {
+        // Synthetic regressors and data made from known albedo, ambient and transmittances.
+        let (albedo, ambient, t) = (0.6, 0.25, [0.8, 0.5, 0.3]);
+        let mut sums = [ChannelSums::default(); 3];
+        for (c, s) in sums.iter_mut().enumerate() {
+            for i in 0..50 {
+                let x = i as f64 / 50.0;
+                let (a, b, e) = (x * x + 0.1, 0.5 * x + 0.05 * c as f64, -(0.3 + 0.2 * x));
+                let r = t[c] * (albedo * a + ambient * b + e);
+                s.aa += a * a;
+                s.bb += b * b;
+                s.ee += e * e;
+                s.ab += a * b;
+                s.ae += a * e;
+                s.be += b * e;
+                s.ra += r * a;
+                s.rb += r * b;
+                s.re += r * e;
+                s.rr += r * r;
+            }
+        }
+        let ranges = FitRanges {
+            extinction: Range::new(0.0, 1.0),
+            albedo: Range::new(0.0, 1.0),
+            ambient: Range::new(0.0, 1.0),
+            air_depth: Range::new(0.0, 2.0),
+        };
+        let (fa, fb, ft, residual) = fit_linear(&sums, &ranges);
+        assert!((fa - albedo).abs() < 1e-6, "{fa}");
+        assert!((fb - ambient).abs() < 1e-6, "{fb}");
+        for c in 0..3 {
+            assert!((ft[c] - t[c]).abs() < 1e-6, "{ft:?}");
+        }
+        assert!(residual < 1e-12);
+    }
+}
+
+#[cfg(test)]
+mod recovery {
+    use super::*;
+    use crate::{PrecomputeConfig, SynthSpec, synth_case};
+    use cloudfit_histogram::srgb_decode;
+    use cloudfit_scene::SkySpec;
+
+    fn small_case() -> crate::SynthCase {
+        synth_case(&SynthSpec {
+            seed: 3,
+            dims: [56, 20, 37],
+            width: 128,
+            height: 96,
+            sun_direction: DVec3::new(0.45, 0.8, -0.4).normalize(),
+            sun_color: [1.0, 0.96, 0.9],
+            sky: SkySpec::Constant([0.3, 0.5, 0.85]),
+            truth: Params {
+                extinction: 0.4237,
+                albedo: 0.6113,
+                ambient: 0.1781,
+                air_extinction: [0.3512, 0.6227, 1.1349],
+            },
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn pixel_fit_at_the_true_sun_recovers_the_parameters() {
+        let case = small_case();
+        let spec = &case.spec;
+        let sky = case.scene.sky.to_sky().unwrap();
+        let stage = Stage::new(
+            &case.scene,
+            spec.width,
+            spec.height,
+            sky,
+            &PrecomputeConfig::default(),
+        )
+        .unwrap();
+        let pixels: Vec<u32> = (0..case.mask.len() as u32)
+            .filter(|&p| case.mask[p as usize] && case.photo[p as usize].iter().all(|&c| c < 255))
+            .collect();
+        let paths = ViewPaths::new(
+            &stage.medium(),
+            &stage.camera,
+            &pixels,
+            &ViewConfig { step: 0.25 },
+        )
+        .unwrap();
+        let sun = stage
+            .sun_depth(spec.sun_direction, &SunDepthConfig::default())
+            .unwrap();
+        let samples = paths.samples(&stage.grid, &sun);
+        let sky_image = stage.sky_image();
+        let data = PixelData {
+            photo: paths
+                .cloud_pixels()
+                .iter()
+                .map(|&p| case.photo[p as usize].map(srgb_decode))
+                .collect(),
+            sky: paths
+                .cloud_pixels()
+                .iter()
+                .map(|&p| sky_image[p as usize])
+                .collect(),
+        };
+        let evaluator = Evaluator::new(&samples, EvaluatorConfig::default());
+        let terms = evaluator.terms(spec.truth.extinction);
+        let sums = sums_for(&terms, &data, stage.sun_color);
+        let ranges = FitRanges {
+            extinction: Range::new(0.0, 1.0),
+            albedo: Range::new(0.0, 1.0),
+            ambient: Range::new(0.0, 1.0),
+            air_depth: Range::new(0.0, 2.0),
+        };
+        let (albedo, ambient, t, _) = fit_linear(&sums, &ranges);
+        let air = t.map(|t| -t.ln());
+        let close = |a: f64, b: f64| (a / b - 1.0).abs() < 0.005;
+        assert!(close(albedo, spec.truth.albedo), "{albedo}");
+        assert!(close(ambient, spec.truth.ambient), "{ambient}");
+        for c in 0..3 {
+            assert!(close(air[c], spec.truth.air_extinction[c]), "{air:?}");
+        }
+    }
+
+    #[test]
+    fn finds_the_sun_within_two_degrees() {
+        let case = small_case();
+        let spec = &case.spec;
+        let sky = case.scene.sky.to_sky().unwrap();
+        let stage = Stage::new(
+            &case.scene,
+            spec.width,
+            spec.height,
+            sky,
+            &PrecomputeConfig::default(),
+        )
+        .unwrap();
+        let photo: Vec<[f32; 3]> = case.photo.iter().map(|c| c.map(srgb_decode)).collect();
+        let ranges = FitRanges {
+            extinction: Range::new(0.0, 1.0),
+            albedo: Range::new(0.0, 1.0),
+            ambient: Range::new(0.0, 1.0),
+            air_depth: Range::new(0.0, 2.0),
+        };
+        let estimate = estimate_sun(
+            &stage,
+            &photo,
+            &case.mask,
+            &stage.sky_image(),
+            &ranges,
+            &SunSearchConfig::default(),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        let error = DVec3::from_array(estimate.direction)
+            .angle_between(spec.sun_direction)
+            .to_degrees();
+        assert!(error < 2.0, "{error} degrees: {estimate:?}");
+    }
+}
