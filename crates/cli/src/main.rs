@@ -45,15 +45,19 @@ enum Command {
         /// Seed of every random choice.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Individuals per generation.
-        #[arg(long)]
+        /// Individuals per generation (at least 2).
+        #[arg(long, value_parser = at_least(2))]
         population: Option<usize>,
-        /// Most generations.
-        #[arg(long)]
+        /// Most generations (at least 1).
+        #[arg(long, value_parser = at_least(1))]
         generations: Option<usize>,
         /// Run the paper's algorithm exactly, without refinements.
         #[arg(long)]
         paper: bool,
+        /// Estimate the sun's direction from the photo even if the scene gives one (it is
+        /// estimated whenever the scene's sun has no direction).
+        #[arg(long)]
+        estimate_sun: bool,
         /// Longest side of the working image (larger photos are estimated at this size).
         #[arg(long, default_value_t = DEFAULT_MAX_SIZE)]
         max_size: usize,
@@ -116,6 +120,19 @@ fn error_chain(error: &anyhow::Error) -> String {
 }
 
 /// A progress display: a bar on a terminal, a line every few steps otherwise.
+/// A parser of whole numbers no smaller than `min`, for clap.
+fn at_least(min: usize) -> impl Fn(&str) -> Result<usize, String> + Clone {
+    move |text: &str| {
+        let value: usize = text
+            .parse()
+            .map_err(|_| format!("{text:?} is not a whole number"))?;
+        if value < min {
+            return Err(format!("must be at least {min}, got {value}"));
+        }
+        Ok(value)
+    }
+}
+
 fn progress_reporter() -> impl FnMut(&Progress) {
     let bar = std::io::stderr().is_terminal().then(|| {
         let bar = indicatif::ProgressBar::new(0);
@@ -183,6 +200,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             population,
             generations,
             paper,
+            estimate_sun,
             max_size,
             out,
         } => {
@@ -197,6 +215,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if let Some(generations) = generations {
                 search.generations = generations;
             }
+            search.estimate_sun = estimate_sun;
             let job = EstimateJob {
                 scene,
                 photo,
@@ -217,10 +236,25 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 p.air_extinction[1],
                 p.air_extinction[2]
             );
+            if let Some(sun) = &report.sun {
+                println!(
+                    "sun direction [{:.4}, {:.4}, {:.4}] (azimuth {:.2} deg, elevation {:.2} deg), estimated in {:.2} s",
+                    sun.direction[0],
+                    sun.direction[1],
+                    sun.direction[2],
+                    sun.azimuth_deg,
+                    sun.elevation_deg,
+                    sun.seconds
+                );
+            }
+            let search = if report.sun.is_some() {
+                "a pixel fit".to_string()
+            } else {
+                format!("{} generations", report.generations)
+            };
             println!(
-                "similarity {:.5} after {} generations, {:.2} s; results in {}",
+                "similarity {:.5} after {search}, {:.2} s; results in {}",
                 report.similarity,
-                report.generations,
                 report.timings.total,
                 out.display()
             );

@@ -193,7 +193,7 @@ pub fn run_estimate(
     let photo = cloudfit_scene::load_photo(&job.photo).map_err(scene_error)?;
     let (full_w, full_h) = scene
         .resolve_size(Some(photo.size()))
-        .map_err(scene_error)?;
+        .map_err(|e| EstimateError::Input(format!("{}: {e}", job.photo.display())))?;
     check_outputs(job, &scene)?;
     // Without a direction in the scene (or when asked), the sun's direction is estimated too.
     let given_sun = scene.sun.direction.filter(|_| !job.search.estimate_sun);
@@ -207,7 +207,16 @@ pub fn run_estimate(
     let work_photo = photo.resized(job.max_size);
     let (w, h) = (work_photo.width, work_photo.height);
     let given_mask = match &job.mask {
-        Some(path) => Some(cloudfit_scene::load_mask(path, full_w, full_h).map_err(scene_error)?),
+        Some(path) => {
+            let mask = cloudfit_scene::load_mask(path, full_w, full_h).map_err(scene_error)?;
+            if mask.iter().all(|&m| m) {
+                return Err(EstimateError::Input(format!(
+                    "{}: the mask is white everywhere, so no pixel is sky; a mask is white on the cloud and black elsewhere",
+                    path.display()
+                )));
+            }
+            Some(mask)
+        }
         None => None,
     };
     let (work_mask, work_sky_radiance) = photo_mask_and_sky(
@@ -327,8 +336,8 @@ pub fn run_estimate(
         .iter()
         .map(|&p| sky_image[p as usize])
         .collect();
-    let result: SearchResult = if sun_estimate.is_some() {
-        crate::search::search_pixels(
+    let result: SearchResult = if let Some(sun) = &sun_estimate {
+        let mut result = crate::search::search_pixels(
             &samples,
             &sky_per_cloud,
             &decode(&work_photo.codes),
@@ -337,7 +346,21 @@ pub fn run_estimate(
             stage.sun_color,
             stage.air_distance,
             &search_config,
-        )?
+        )?;
+        // The sun search's progress, as a similarity of its pixel residual.
+        result.history = sun
+            .history
+            .iter()
+            .enumerate()
+            .map(|(i, &(seconds, rms))| crate::HistoryEntry {
+                seconds,
+                generation: i,
+                best: 1.0 / (1.0 + 255.0 * rms),
+                mean: f64::NAN,
+                phase: "sun",
+            })
+            .collect();
+        result
     } else {
         search(
             &samples,
@@ -502,7 +525,13 @@ fn write_outputs(
     let ga_best = phase("ga", |e| e.best);
     let ga_mean = phase("ga", |e| e.mean);
     let refine_best = phase("refine", |e| e.best);
+    let sun_best = phase("sun", |e| e.best);
     let all_series = [
+        plot::PlotSeries {
+            label: "sun search: 1 / (1 + 255 RMS)",
+            points: &sun_best,
+            color: [200, 140, 20],
+        },
         plot::PlotSeries {
             label: "genetic search: best (eq. 5)",
             points: &ga_best,
@@ -693,7 +722,7 @@ pub fn run_render(job: &RenderJob) -> Result<(usize, usize, usize), EstimateErro
             let photo = cloudfit_scene::load_photo(photo_path).map_err(scene_error)?;
             let (w, h) = scene
                 .resolve_size(Some(photo.size()))
-                .map_err(scene_error)?;
+                .map_err(|e| EstimateError::Input(format!("{}: {e}", photo_path.display())))?;
             match spec.to_sky() {
                 Some(sky) => (w, h, sky),
                 None => {

@@ -127,6 +127,10 @@ pub struct SunEstimate {
     pub directions_evaluated: usize,
     /// Seconds spent.
     pub seconds: f64,
+    /// After each direction evaluated: seconds since the search began and the lowest RMS
+    /// residual so far (in `report.json` as the history's `"sun"` phase).
+    #[serde(skip)]
+    pub history: Vec<(f64, f64)>,
 }
 
 /// The ranges the pixel fit keeps to.
@@ -594,6 +598,8 @@ pub fn estimate_sun(
     };
     let sun_color = stage.sun_color;
     let mut evaluated = 0usize;
+    let mut history: Vec<(f64, f64)> = Vec::new();
+    let rms_of = |residual: f64| (residual.max(0.0) / (3 * data.photo.len()) as f64).sqrt();
     let total_steps = config.coarse_directions
         + config
             .stages
@@ -611,10 +617,16 @@ pub fn estimate_sun(
         let evaluator = Evaluator::new(&samples, EvaluatorConfig::default());
         evaluated += 1;
         progress(evaluated, total_steps);
-        Ok(match around {
+        let fit = match around {
             None => fit_extinction(&evaluator, &data, sun_color, ranges, 6, 10, None),
             Some(_) => fit_extinction(&evaluator, &data, sun_color, ranges, 3, 10, around),
-        })
+        };
+        let best = history
+            .last()
+            .map_or(f64::INFINITY, |h: &(f64, f64)| h.1)
+            .min(rms_of(fit.residual));
+        history.push((start.elapsed().as_secs_f64(), best));
+        Ok(fit)
     };
 
     // Coarse: an even spread over the sky.
@@ -744,10 +756,11 @@ pub fn estimate_sun(
                 .transmittance
                 .map(|t| -t.max(1e-300).ln() / air_distance),
         },
-        rms_residual: (fit.residual / (3 * kept.len()) as f64).sqrt(),
+        rms_residual: rms_of(fit.residual),
         pixels: kept.len(),
         directions_evaluated: evaluated,
         seconds: start.elapsed().as_secs_f64(),
+        history,
     })
 }
 

@@ -109,3 +109,47 @@ fn paper_mode_recovers_on_grid_truth() {
         );
     }
 }
+
+#[test]
+fn estimates_the_sun_when_the_scene_hides_it() {
+    let truth = Params {
+        extinction: 0.5371,
+        albedo: 0.6142,
+        ambient: 0.1733,
+        air_extinction: [0.3817, 0.6962, 1.1219],
+    };
+    let spec = small_spec(truth);
+    let mut case = synth_case(&spec).unwrap();
+    case.scene.sun.direction = None;
+    let dir = temp_dir("hidden-sun");
+    let files = write_synth_case(&case, &dir.join("input"), false).unwrap();
+    let job = EstimateJob {
+        scene: files.scene,
+        photo: files.photo,
+        mask: Some(files.mask),
+        out_dir: dir.join("output"),
+        search: SearchConfig::default_with_seed(5),
+        precompute: PrecomputeConfig::default(),
+        max_size: DEFAULT_MAX_SIZE,
+    };
+    let report = run_estimate(&job, &mut |_| {}).unwrap();
+    let sun = report.sun.as_ref().expect("the sun was estimated");
+    let error_deg = DVec3::from_array(sun.direction)
+        .angle_between(spec.sun_direction.normalize())
+        .to_degrees();
+    println!("sun direction off by {error_deg:.3} degrees");
+    assert!(error_deg < 2.0, "{error_deg} degrees");
+    // params.json carries the direction found.
+    let (_, written_sun) =
+        cloudfit_scene::load_params(&dir.join("output").join("params.json")).unwrap();
+    let written_sun = written_sun.expect("params.json has sun_direction");
+    assert!(written_sun.angle_between(DVec3::from_array(sun.direction)) < 1e-9);
+    for (name, t, e, error) in compare(&truth, &report.params) {
+        println!(
+            "{name}: truth {t:.4} estimate {e:.4} error {:.3}%",
+            100.0 * error
+        );
+        assert!(error < 0.02, "{name}: truth {t} estimate {e}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
