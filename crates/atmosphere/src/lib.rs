@@ -34,7 +34,7 @@ pub mod photo;
 
 pub use photo::{
     ClassCounts, CloudMask, MaskConfig, PhotoError, PixelClass, cloud_mask, fill_sky,
-    sky_from_photo,
+    fill_sky_along, sky_from_photo,
 };
 
 /// The sky's linear RGB radiance behind each pixel (the paper's I_sky(p, lambda)).

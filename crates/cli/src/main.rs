@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use cloudfit_estimate::{
-    DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, Progress, RenderJob, SearchConfig,
+    Comparison, DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, Progress, RenderJob, SearchConfig,
 };
 use cloudfit_integrator::RenderConfig;
 
@@ -58,6 +58,11 @@ enum Command {
         /// estimated whenever the scene's sun has no direction).
         #[arg(long)]
         estimate_sun: bool,
+        /// How to compare the render with the photo: `pixels` (a photo of the volume's own cloud,
+        /// such as a synthetic one), `histograms` (the paper's way, for a photo of other clouds),
+        /// or `auto`: pixels when the photo's cloud and the render's overlap.
+        #[arg(long, value_enum, default_value_t = CompareArg::Auto)]
+        compare: CompareArg,
         /// Longest side of the working image (larger photos are estimated at this size).
         #[arg(long, default_value_t = DEFAULT_MAX_SIZE)]
         max_size: usize,
@@ -120,6 +125,17 @@ fn error_chain(error: &anyhow::Error) -> String {
 }
 
 /// A progress display: a bar on a terminal, a line every few steps otherwise.
+/// `--compare`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum CompareArg {
+    /// Pixels when the photo's cloud and the render's overlap, histograms otherwise.
+    Auto,
+    /// Pixel by pixel.
+    Pixels,
+    /// By histograms (the paper's way).
+    Histograms,
+}
+
 /// A parser of whole numbers no smaller than `min`, for clap.
 fn at_least(min: usize) -> impl Fn(&str) -> Result<usize, String> + Clone {
     move |text: &str| {
@@ -201,6 +217,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             generations,
             paper,
             estimate_sun,
+            compare,
             max_size,
             out,
         } => {
@@ -216,6 +233,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 search.generations = generations;
             }
             search.estimate_sun = estimate_sun;
+            match compare {
+                CompareArg::Auto => {}
+                CompareArg::Pixels => search.comparison = Comparison::Pixels,
+                CompareArg::Histograms => search.comparison = Comparison::Histograms,
+            }
             let job = EstimateJob {
                 scene,
                 photo,
@@ -247,7 +269,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     sun.seconds
                 );
             }
-            let search = if report.sun.is_some() {
+            let search = if report.generations == 0 {
                 "a pixel fit".to_string()
             } else {
                 format!("{} generations", report.generations)

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use cloudfit_atmosphere::Sky;
-use cloudfit_atmosphere::photo::{MaskConfig, cloud_mask, fill_sky};
+use cloudfit_atmosphere::photo::{MaskConfig, cloud_mask, fill_sky_along};
 use cloudfit_histogram::{ChannelHistogram, srgb_code, srgb_decode};
 use cloudfit_integrator::{Image, Params, RenderConfig};
 use cloudfit_scene::{Photo, Scene, SkySpec};
@@ -108,6 +108,11 @@ pub struct EstimateReport {
     pub sky: &'static str,
     /// How the sun's direction was estimated, when it was (`null` when the scene gave it).
     pub sun: Option<crate::SunEstimate>,
+    /// `"pixels"` or `"histograms"`: how the render was compared with the photo.
+    pub comparison: &'static str,
+    /// Intersection over union of the photo's compared cloud pixels and the render's cloud
+    /// pixels, at the working size (what [`crate::Comparison::Auto`] decides by).
+    pub mask_overlap: f64,
 }
 
 fn scene_error(e: cloudfit_scene::SceneError) -> EstimateError {
@@ -128,6 +133,7 @@ fn photo_mask_and_sky(
     photo_path: &Path,
     given_mask: Option<Vec<bool>>,
     need_sky: bool,
+    scene: &Scene,
 ) -> Result<MaskAndSky, EstimateError> {
     let (w, h) = (photo.width, photo.height);
     let photo_error = |source| EstimateError::Photo {
@@ -156,7 +162,20 @@ fn photo_mask_and_sky(
     };
     let sky = if need_sky {
         let linear = decode(&photo.codes);
-        match fill_sky(&linear, w, h, &fill_region) {
+        let spec = &scene.camera;
+        let camera = cloudfit_lightpath::Camera::new(
+            spec.position,
+            spec.look_at,
+            spec.up,
+            spec.fov_y_deg,
+            w,
+            h,
+        )
+        .map_err(|e| EstimateError::Setup(format!("{}: {e}", scene.path.display())))?;
+        let directions: Vec<[f32; 3]> = (0..w * h)
+            .map(|p| camera.ray_direction(p % w, p / w).as_vec3().to_array())
+            .collect();
+        match fill_sky_along(&linear, w, h, &fill_region, &directions) {
             Ok(sky) => Some(sky),
             // An overcast photo shows no sky: what lies behind the cloud is the cloud deck
             // itself, so take its median colour as a constant sky.
@@ -226,6 +245,7 @@ pub fn run_estimate(
             .as_ref()
             .map(|m| cloudfit_scene::resize_mask(m, full_w, full_h, w, h)),
         sky_from_photo,
+        &scene,
     )?;
     let full_mask = given_mask.unwrap_or_else(|| upscale_nearest(&work_mask, w, h, full_w, full_h));
     let full_sky = work_sky_radiance
@@ -264,6 +284,7 @@ pub fn run_estimate(
                     config.air.min * stage.air_distance,
                     config.air.max * stage.air_distance,
                 ),
+                sky_scale: crate::search::sky_scale_range(sky_from_photo),
             };
             let estimate = crate::estimate_sun(
                 &stage,
@@ -336,7 +357,14 @@ pub fn run_estimate(
         .iter()
         .map(|&p| sky_image[p as usize])
         .collect();
-    let result: SearchResult = if let Some(sun) = &sun_estimate {
+    // Pixel by pixel when the photo shows the volume's own cloud (or when asked).
+    let overlap = mask_overlap(&compared_mask, &samples.cloud_mask());
+    let match_pixels = match search_config.comparison {
+        crate::Comparison::Pixels => true,
+        crate::Comparison::Histograms => false,
+        crate::Comparison::Auto => sun_estimate.is_some() || overlap >= crate::PIXEL_MATCH_OVERLAP,
+    };
+    let result: SearchResult = if match_pixels {
         let mut result = crate::search::search_pixels(
             &samples,
             &sky_per_cloud,
@@ -348,9 +376,9 @@ pub fn run_estimate(
             &search_config,
         )?;
         // The sun search's progress, as a similarity of its pixel residual.
-        result.history = sun
-            .history
+        result.history = sun_estimate
             .iter()
+            .flat_map(|sun| sun.history.iter())
             .enumerate()
             .map(|(i, &(seconds, rms))| crate::HistoryEntry {
                 seconds,
@@ -419,6 +447,8 @@ pub fn run_estimate(
         },
         sky: if sky_from_photo { "photo" } else { "scene" },
         sun: sun_estimate,
+        comparison: if match_pixels { "pixels" } else { "histograms" },
+        mask_overlap: overlap,
     };
     let estimated_sun = report.sun.as_ref().map(|_| sun_direction);
     write_outputs(
@@ -435,6 +465,20 @@ pub fn run_estimate(
     let report = EstimateReport { timings, ..report };
     cloudfit_scene::write_json(&job.out_dir.join("report.json"), &report).map_err(scene_error)?;
     Ok(report)
+}
+
+/// Intersection over union of two masks (1 when both are empty).
+fn mask_overlap(a: &[bool], b: &[bool]) -> f64 {
+    let (mut both, mut either) = (0usize, 0usize);
+    for (&x, &y) in a.iter().zip(b) {
+        both += usize::from(x && y);
+        either += usize::from(x || y);
+    }
+    if either == 0 {
+        1.0
+    } else {
+        both as f64 / either as f64
+    }
 }
 
 /// Refuses an output folder that is a file, or whose files would overwrite an input.
@@ -732,7 +776,7 @@ pub fn run_render(job: &RenderJob) -> Result<(usize, usize, usize), EstimateErro
                         }
                         None => None,
                     };
-                    let (_, sky) = photo_mask_and_sky(&photo, photo_path, given, true)?;
+                    let (_, sky) = photo_mask_and_sky(&photo, photo_path, given, true, &scene)?;
                     let radiance = sky.unwrap_or_default();
                     (
                         w,

@@ -98,7 +98,29 @@ pub struct SearchConfig {
     pub estimate_sun: bool,
     /// The sun-direction search.
     pub sun: crate::SunSearchConfig,
+    /// How the render is compared with the photo.
+    pub comparison: Comparison,
 }
+
+/// How the render is compared with the photo.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Comparison {
+    /// Pixel by pixel when the photo shows the volume's own cloud through the scene's camera
+    /// (its cloud mask and the render's cloud pixels overlap by at least
+    /// [`PIXEL_MATCH_OVERLAP`], intersection over union), by histograms otherwise. The sun's
+    /// direction, when estimated, is always found pixel by pixel.
+    Auto,
+    /// Pixel by pixel ([`crate::sun`]'s least squares): right for a photo of the volume's own
+    /// cloud, such as a synthetic one, whose every pixel the render should reproduce.
+    Pixels,
+    /// By histograms (the paper's way): the only comparison for a photo of other clouds,
+    /// whose colours, not their places, are to be matched.
+    Histograms,
+}
+
+/// Least overlap (intersection over union) of the photo's cloud mask and the render's cloud
+/// pixels at which [`Comparison::Auto`] compares pixel by pixel.
+pub const PIXEL_MATCH_OVERLAP: f64 = 0.8;
 
 impl SearchConfig {
     /// The paper's algorithm exactly: 8-bit genes over 0..1, air 0..2 in steps of 0.1, all
@@ -113,6 +135,7 @@ impl SearchConfig {
             stall_generations: 40,
             refine: false,
             paper_coding: true,
+            comparison: Comparison::Histograms,
             ..Self::default_with_seed(seed)
         }
     }
@@ -147,6 +170,7 @@ impl SearchConfig {
             evaluator: EvaluatorConfig::default(),
             estimate_sun: false,
             sun: crate::SunSearchConfig::default(),
+            comparison: Comparison::Auto,
         }
     }
 }
@@ -777,6 +801,16 @@ fn visible_pixels(
         .collect()
 }
 
+/// How far the pixel fit may scale each channel's sky: within 1.5 % when it was read from the
+/// photo (whose 8-bit codes fix it only to within half a code), not at all otherwise.
+pub(crate) fn sky_scale_range(sky_from_photo: bool) -> Range {
+    if sky_from_photo {
+        Range::new(0.985, 1.015)
+    } else {
+        Range::new(1.0, 1.0)
+    }
+}
+
 /// The estimate when the sun's direction was estimated: the photo is then matched pixel by
 /// pixel ([`crate::sun`]), so the parameters come from the pixel fit on the full precomputation
 /// at the estimated direction, and eq. 5 is reported at them.
@@ -802,6 +836,7 @@ pub fn search_pixels(
         albedo: config.albedo,
         ambient: config.ambient,
         air_depth: Range::new(config.air.min * air_distance, config.air.max * air_distance),
+        sky_scale: sky_scale_range(config.fit_sky_level),
     };
     let (params, evaluations) = crate::sun::fit_pixels(
         samples,

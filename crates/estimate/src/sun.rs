@@ -144,6 +144,9 @@ pub struct FitRanges {
     pub ambient: Range,
     /// Air extinction (times the air distance: optical depth).
     pub air_depth: Range,
+    /// A factor on the sky radiance per channel: `[1, 1]` for a sky the scene gives, a narrow
+    /// range around 1 for a sky read from the photo's 8-bit codes.
+    pub sky_scale: Range,
 }
 
 /// Azimuth and elevation in degrees of a unit vector (the scene's convention).
@@ -177,75 +180,153 @@ struct PixelData {
     sky: Vec<[f32; 3]>,
 }
 
-/// Sums of products over the pixels, per channel, of the data `r = I - I_sky` and the model's
-/// three regressors `a = I_l A_p`, `b = I_l B_p`, `e = I_sky (E_p - 1)`.
+/// Sums of products over the pixels, for one channel, of the photo's radiance `y` and the
+/// model's four regressors `x = [I_sky, I_l A_p, I_l B_p, I_sky (E_p - 1)]`: the model is
+/// `y = s I_sky + T (albedo I_l A_p + ambient I_l B_p + s I_sky (E_p - 1))` with the air's
+/// transmittance `T` and a sky scale `s` (1 unless the sky is read from the photo), that is
+/// `y = c . x` with `c = [s, T albedo, T ambient, T s]`.
 #[derive(Clone, Copy, Debug, Default)]
 struct ChannelSums {
-    aa: f64,
-    bb: f64,
-    ee: f64,
-    ab: f64,
-    ae: f64,
-    be: f64,
-    ra: f64,
-    rb: f64,
-    re: f64,
-    rr: f64,
+    /// `sum x x'`.
+    gram: [[f64; 4]; 4],
+    /// `sum y x`.
+    cross: [f64; 4],
+    /// `sum y^2`.
+    yy: f64,
 }
 
 impl ChannelSums {
-    /// The squared residual at (albedo, ambient, transmittance).
-    fn residual(&self, albedo: f64, ambient: f64, t: f64) -> f64 {
-        let linear = albedo * self.ra + ambient * self.rb + self.re;
-        let quadratic = albedo * albedo * self.aa
-            + ambient * ambient * self.bb
-            + self.ee
-            + 2.0 * (albedo * ambient * self.ab + albedo * self.ae + ambient * self.be);
-        self.rr - 2.0 * t * linear + t * t * quadratic
+    /// Adds one pixel.
+    #[inline]
+    fn add(&mut self, y: f64, x: [f64; 4]) {
+        for i in 0..4 {
+            for j in 0..4 {
+                self.gram[i][j] += x[i] * x[j];
+            }
+            self.cross[i] += y * x[i];
+        }
+        self.yy += y * y;
+    }
+
+    /// The squared residual `sum (y - c . x)^2`.
+    fn residual_of(&self, c: [f64; 4]) -> f64 {
+        let mut quadratic = 0.0;
+        for i in 0..4 {
+            for j in 0..4 {
+                quadratic += c[i] * self.gram[i][j] * c[j];
+            }
+        }
+        let linear: f64 = (0..4).map(|i| c[i] * self.cross[i]).sum();
+        self.yy - 2.0 * linear + quadratic
+    }
+
+    /// The squared residual at (albedo, ambient, transmittance, sky scale).
+    fn residual(&self, albedo: f64, ambient: f64, t: f64, sky_scale: f64) -> f64 {
+        self.residual_of(coefficients(albedo, ambient, t, sky_scale))
+    }
+
+    /// The best `u` along `c = base + u * along` (unclamped), `None` when flat.
+    fn best_along(&self, base: [f64; 4], along: [f64; 4]) -> Option<f64> {
+        let mut curvature = 0.0;
+        let mut slope = 0.0;
+        for i in 0..4 {
+            let mut m_base = 0.0;
+            let mut m_along = 0.0;
+            for j in 0..4 {
+                m_base += self.gram[i][j] * base[j];
+                m_along += self.gram[i][j] * along[j];
+            }
+            curvature += along[i] * m_along;
+            slope += along[i] * (self.cross[i] - m_base);
+        }
+        (curvature > 0.0).then(|| slope / curvature)
     }
 }
 
-/// The best (albedo, ambient, transmittance per channel) for the sums, and the squared
-/// residual there. For a given (albedo, ambient), each channel's transmittance has a closed form
-/// (clamped to its range); what remains is a smooth function of two variables, minimised by
-/// Nelder-Mead from the per-channel unconstrained least squares.
-fn fit_linear(sums: &[ChannelSums; 3], ranges: &FitRanges) -> (f64, f64, [f64; 3], f64) {
-    let t_lo = (-ranges.air_depth.max).exp();
-    let t_hi = (-ranges.air_depth.min).exp();
-    let best_t = |albedo: f64, ambient: f64| -> [f64; 3] {
-        [0, 1, 2].map(|c| {
-            let s = &sums[c];
-            let linear = albedo * s.ra + ambient * s.rb + s.re;
-            let quadratic = albedo * albedo * s.aa
-                + ambient * ambient * s.bb
-                + s.ee
-                + 2.0 * (albedo * ambient * s.ab + albedo * s.ae + ambient * s.be);
-            if quadratic > 0.0 {
-                (linear / quadratic).clamp(t_lo, t_hi)
-            } else {
-                t_hi
-            }
-        })
+/// The model's coefficients of the regressors.
+fn coefficients(albedo: f64, ambient: f64, t: f64, sky_scale: f64) -> [f64; 4] {
+    [sky_scale, t * albedo, t * ambient, t * sky_scale]
+}
+
+/// The best (transmittance, sky scale) of one channel for (albedo, ambient): for a sky scale
+/// the transmittance has a closed form (clamped to its range), and the sky scale, when it may
+/// move at all, is found by a golden-section search over its narrow range.
+fn best_channel(
+    sums: &ChannelSums,
+    albedo: f64,
+    ambient: f64,
+    t_range: (f64, f64),
+    sky_range: Range,
+) -> (f64, f64) {
+    // T for a sky scale s: c = [s, 0, 0, 0] + T [0, albedo, ambient, s].
+    let t_for = |sky_scale: f64| -> f64 {
+        sums.best_along(
+            [sky_scale, 0.0, 0.0, 0.0],
+            [0.0, albedo, ambient, sky_scale],
+        )
+        .map_or(t_range.1, |t| t.clamp(t_range.0, t_range.1))
+    };
+    if sky_range.width() <= 0.0 {
+        let sky_scale = sky_range.min;
+        return (t_for(sky_scale), sky_scale);
+    }
+    let value = |sky_scale: f64| {
+        let t = t_for(sky_scale);
+        sums.residual(albedo, ambient, t, sky_scale)
+    };
+    let tolerance = sky_range.width() * 1e-4;
+    let (sky_scale, _) = crate::transport::golden(sky_range.min, sky_range.max, tolerance, value);
+    (t_for(sky_scale), sky_scale)
+}
+
+/// The pixel fit's linear part for one extinction: albedo, ambient, and per channel the air's
+/// transmittance and the sky scale.
+#[derive(Clone, Copy, Debug)]
+struct LinearFit {
+    albedo: f64,
+    ambient: f64,
+    transmittance: [f64; 3],
+    /// Only read by the tests: the fit's scale of the sky per channel.
+    #[cfg_attr(not(test), allow(dead_code))]
+    sky_scale: [f64; 3],
+    residual: f64,
+}
+
+/// The best [`LinearFit`] for the sums. For a given (albedo, ambient), each channel's
+/// transmittance and sky scale follow in closed form (clamped to their ranges); what remains is
+/// a smooth function of two variables, minimised by Nelder-Mead from the per-channel
+/// unconstrained least squares.
+fn fit_linear(sums: &[ChannelSums; 3], ranges: &FitRanges) -> LinearFit {
+    let t_range = ((-ranges.air_depth.max).exp(), (-ranges.air_depth.min).exp());
+    let channels = |albedo: f64, ambient: f64| -> [(f64, f64); 3] {
+        [0, 1, 2].map(|c| best_channel(&sums[c], albedo, ambient, t_range, ranges.sky_scale))
     };
     let (albedo_range, ambient_range) = (ranges.albedo, ranges.ambient);
+    let total_yy: f64 = sums.iter().map(|s| s.yy).sum();
     let residual = |x: [f64; 2]| -> f64 {
         let albedo = x[0].clamp(albedo_range.min, albedo_range.max);
         let ambient = x[1].clamp(ambient_range.min, ambient_range.max);
-        let t = best_t(albedo, ambient);
+        let fitted = channels(albedo, ambient);
         let inside: f64 = (0..3)
-            .map(|c| sums[c].residual(albedo, ambient, t[c]))
+            .map(|c| sums[c].residual(albedo, ambient, fitted[c].0, fitted[c].1))
             .sum();
         // Outside the box: the value at its edge plus a pull back in.
         let outside = (x[0] - albedo).powi(2) + (x[1] - ambient).powi(2);
-        inside + outside * (1.0 + sums.iter().map(|s| s.rr).sum::<f64>())
+        inside + outside * (1.0 + total_yy)
     };
-    // Start: each channel's unconstrained least squares of r = u a + v b + T e gives
+    // Start: each channel's unconstrained least squares of `y - I_sky = u a + v b + T e` gives
     // albedo = u / T and ambient = v / T; their mean over the channels.
     let mut start = [0.0; 2];
     let mut counted = 0.0;
     for s in sums {
-        let m = [[s.aa, s.ab, s.ae], [s.ab, s.bb, s.be], [s.ae, s.be, s.ee]];
-        if let Some([u, v, t]) = solve3(m, [s.ra, s.rb, s.re])
+        let g = &s.gram;
+        let m = [
+            [g[1][1], g[1][2], g[1][3]],
+            [g[2][1], g[2][2], g[2][3]],
+            [g[3][1], g[3][2], g[3][3]],
+        ];
+        let rhs = [1, 2, 3].map(|i| s.cross[i] - g[i][0]);
+        if let Some([u, v, t]) = solve3(m, rhs)
             && t > 1e-6
         {
             start[0] += u / t;
@@ -268,7 +349,14 @@ fn fit_linear(sums: &[ChannelSums; 3], ranges: &FitRanges) -> (f64, f64, [f64; 3
     let (x, value) = nelder_mead_2d(residual, start, 0.05 * scale, 400, 1e-9 * scale);
     let albedo = x[0].clamp(albedo_range.min, albedo_range.max);
     let ambient = x[1].clamp(ambient_range.min, ambient_range.max);
-    (albedo, ambient, best_t(albedo, ambient), value.max(0.0))
+    let fitted = channels(albedo, ambient);
+    LinearFit {
+        albedo,
+        ambient,
+        transmittance: fitted.map(|f| f.0),
+        sky_scale: fitted.map(|f| f.1),
+        residual: value.max(0.0),
+    }
 }
 
 /// Solves the 3x3 system `m x = rhs` by Cramer's rule; `None` when it is singular.
@@ -379,20 +467,15 @@ fn sums_for(terms: &CloudTerms, data: &PixelData, sun_color: [f64; 3]) -> [Chann
     for (c, s) in sums.iter_mut().enumerate() {
         for i in 0..data.photo.len() {
             let sky = f64::from(data.sky[i][c]);
-            let r = f64::from(data.photo[i][c]) - sky;
-            let a = sun_color[c] * f64::from(terms.sun[i]);
-            let b = sun_color[c] * f64::from(terms.ambient[i]);
-            let e = sky * (f64::from(terms.transmittance[i]) - 1.0);
-            s.aa += a * a;
-            s.bb += b * b;
-            s.ee += e * e;
-            s.ab += a * b;
-            s.ae += a * e;
-            s.be += b * e;
-            s.ra += r * a;
-            s.rb += r * b;
-            s.re += r * e;
-            s.rr += r * r;
+            s.add(
+                f64::from(data.photo[i][c]),
+                [
+                    sky,
+                    sun_color[c] * f64::from(terms.sun[i]),
+                    sun_color[c] * f64::from(terms.ambient[i]),
+                    sky * (f64::from(terms.transmittance[i]) - 1.0),
+                ],
+            );
         }
     }
     sums
@@ -413,13 +496,13 @@ fn fit_extinction(
     let at = |extinction: f64| -> Fit {
         let terms = evaluator.terms(extinction);
         let sums = sums_for(&terms, data, sun_color);
-        let (albedo, ambient, transmittance, residual) = fit_linear(&sums, ranges);
+        let linear = fit_linear(&sums, ranges);
         Fit {
             extinction,
-            albedo,
-            ambient,
-            transmittance,
-            residual,
+            albedo: linear.albedo,
+            ambient: linear.ambient,
+            transmittance: linear.transmittance,
+            residual: linear.residual,
         }
     };
     let range = ranges.extinction;
@@ -803,39 +886,49 @@ mod tests {
 
     #[test]
     fn linear_fit_recovers_exact_data() {
-        // Synthetic regressors and data made from known albedo, ambient and transmittances.
-        let (albedo, ambient, t) = (0.6, 0.25, [0.8, 0.5, 0.3]);
+        // Synthetic regressors and data made from known albedo, ambient, transmittances and sky
+        // scales.
+        let (albedo, ambient, t, sky_scale) = (0.6, 0.25, [0.8, 0.5, 0.3], [1.01, 0.995, 1.0]);
         let mut sums = [ChannelSums::default(); 3];
         for (c, s) in sums.iter_mut().enumerate() {
             for i in 0..50 {
                 let x = i as f64 / 50.0;
-                let (a, b, e) = (x * x + 0.1, 0.5 * x + 0.05 * c as f64, -(0.3 + 0.2 * x));
-                let r = t[c] * (albedo * a + ambient * b + e);
-                s.aa += a * a;
-                s.bb += b * b;
-                s.ee += e * e;
-                s.ab += a * b;
-                s.ae += a * e;
-                s.be += b * e;
-                s.ra += r * a;
-                s.rb += r * b;
-                s.re += r * e;
-                s.rr += r * r;
+                let regressors = [
+                    0.4 + 0.1 * c as f64,
+                    x * x + 0.1,
+                    0.5 * x + 0.05 * c as f64,
+                    -(0.3 + 0.2 * x),
+                ];
+                let y: f64 = coefficients(albedo, ambient, t[c], sky_scale[c])
+                    .iter()
+                    .zip(regressors)
+                    .map(|(a, b)| a * b)
+                    .sum();
+                s.add(y, regressors);
             }
         }
-        let ranges = FitRanges {
-            extinction: Range::new(0.0, 1.0),
-            albedo: Range::new(0.0, 1.0),
-            ambient: Range::new(0.0, 1.0),
-            air_depth: Range::new(0.0, 2.0),
-        };
-        let (fa, fb, ft, residual) = fit_linear(&sums, &ranges);
-        assert!((fa - albedo).abs() < 1e-6, "{fa}");
-        assert!((fb - ambient).abs() < 1e-6, "{fb}");
-        for c in 0..3 {
-            assert!((ft[c] - t[c]).abs() < 1e-6, "{ft:?}");
+        for sky_range in [Range::new(0.985, 1.015), Range::new(1.0, 1.0)] {
+            let ranges = FitRanges {
+                extinction: Range::new(0.0, 1.0),
+                albedo: Range::new(0.0, 1.0),
+                ambient: Range::new(0.0, 1.0),
+                air_depth: Range::new(0.0, 2.0),
+                sky_scale: sky_range,
+            };
+            let fit = fit_linear(&sums, &ranges);
+            if sky_range.width() == 0.0 {
+                // The sky is held at its value: the fit is no longer exact.
+                assert!(fit.residual > 1e-6);
+                continue;
+            }
+            assert!((fit.albedo - albedo).abs() < 1e-5, "{fit:?}");
+            assert!((fit.ambient - ambient).abs() < 1e-5, "{fit:?}");
+            for c in 0..3 {
+                assert!((fit.transmittance[c] - t[c]).abs() < 1e-5, "{fit:?}");
+                assert!((fit.sky_scale[c] - sky_scale[c]).abs() < 1e-5, "{fit:?}");
+            }
+            assert!(fit.residual < 1e-10, "{fit:?}");
         }
-        assert!(residual < 1e-12);
     }
 }
 
@@ -913,9 +1006,11 @@ mod recovery {
             albedo: Range::new(0.0, 1.0),
             ambient: Range::new(0.0, 1.0),
             air_depth: Range::new(0.0, 2.0),
+            sky_scale: Range::new(1.0, 1.0),
         };
-        let (albedo, ambient, t, _) = fit_linear(&sums, &ranges);
-        let air = t.map(|t| -t.ln());
+        let fit = fit_linear(&sums, &ranges);
+        let (albedo, ambient) = (fit.albedo, fit.ambient);
+        let air = fit.transmittance.map(|t| -t.ln());
         let close = |a: f64, b: f64| (a / b - 1.0).abs() < 0.005;
         assert!(close(albedo, spec.truth.albedo), "{albedo}");
         assert!(close(ambient, spec.truth.ambient), "{ambient}");
@@ -943,6 +1038,7 @@ mod recovery {
             albedo: Range::new(0.0, 1.0),
             ambient: Range::new(0.0, 1.0),
             air_depth: Range::new(0.0, 2.0),
+            sky_scale: Range::new(1.0, 1.0),
         };
         let estimate = estimate_sun(
             &stage,

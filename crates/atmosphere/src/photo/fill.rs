@@ -74,6 +74,7 @@ pub(crate) fn harmonic_fill(
     unknown: &[bool],
     clamp_at_zero: bool,
     trend: bool,
+    smooth_radius: usize,
 ) -> (Vec<Rgb>, FillReport) {
     debug_assert_eq!(values.len(), width * height);
     debug_assert_eq!(unknown.len(), width * height);
@@ -107,6 +108,30 @@ pub(crate) fn harmonic_fill(
                 }
             }
         });
+
+    if smooth_radius > 0 {
+        // The boundary values: each known pixel's departure averaged over the known pixels of
+        // a window around it (from the whole image, not only the crop), so that the steps of an
+        // 8-bit photo's codes do not reach into the fill.
+        let departure_at = |p: usize| -> [f64; 3] {
+            let (x, y) = (p % width, p / width);
+            let t = trend_at(&trend_row(y), x);
+            [0, 1, 2].map(|k| f64::from(values[p][k] - t[k]))
+        };
+        let smoothed = box_mean_of_known(
+            width,
+            height,
+            unknown,
+            (x0, y0, x1, y1),
+            smooth_radius,
+            departure_at,
+        );
+        for (d, (f, m)) in departure.iter_mut().zip(fixed.iter().zip(&smoothed)) {
+            if *f {
+                *d = m.map(|v| v as f32);
+            }
+        }
+    }
 
     // Solve to a precision relative to the data's own scale.
     let scale = values
@@ -144,6 +169,67 @@ pub(crate) fn harmonic_fill(
             }
         });
     (out, report)
+}
+
+/// For every pixel of the inclusive box `(x0, y0, x1, y1)`, row major, the mean of `value` over
+/// the known pixels of the `(2 radius + 1)^2` window around it (clipped to the image); zero where
+/// the window holds none. Summed-area tables over the box grown by `radius`.
+fn box_mean_of_known(
+    width: usize,
+    height: usize,
+    unknown: &[bool],
+    (x0, y0, x1, y1): (usize, usize, usize, usize),
+    radius: usize,
+    value: impl Fn(usize) -> [f64; 3],
+) -> Vec<[f64; 3]> {
+    let (gx0, gy0) = (x0.saturating_sub(radius), y0.saturating_sub(radius));
+    let (gx1, gy1) = ((x1 + radius).min(width - 1), (y1 + radius).min(height - 1));
+    let (gw, gh) = (gx1 - gx0 + 1, gy1 - gy0 + 1);
+    // Tables with a leading row and column of zeros: sum over [0, i) x [0, j).
+    let stride = gw + 1;
+    let mut sums = vec![[0.0f64; 4]; stride * (gh + 1)];
+    for j in 0..gh {
+        let mut row = [0.0f64; 4];
+        for i in 0..gw {
+            let p = (gy0 + j) * width + gx0 + i;
+            if !unknown[p] {
+                let v = value(p);
+                row[0] += v[0];
+                row[1] += v[1];
+                row[2] += v[2];
+                row[3] += 1.0;
+            }
+            let above = sums[j * stride + i + 1];
+            sums[(j + 1) * stride + i + 1] = [0, 1, 2, 3].map(|k| above[k] + row[k]);
+        }
+    }
+    let mut out = Vec::with_capacity((x1 - x0 + 1) * (y1 - y0 + 1));
+    for y in y0..=y1 {
+        let (ja, jb) = (
+            y.saturating_sub(radius) - gy0,
+            (y + radius).min(gy1) - gy0 + 1,
+        );
+        for x in x0..=x1 {
+            let (ia, ib) = (
+                x.saturating_sub(radius) - gx0,
+                (x + radius).min(gx1) - gx0 + 1,
+            );
+            let total = [0, 1, 2, 3].map(|k| {
+                sums[jb * stride + ib][k] - sums[ja * stride + ib][k] - sums[jb * stride + ia][k]
+                    + sums[ja * stride + ia][k]
+            });
+            out.push(if total[3] > 0.0 {
+                [
+                    total[0] / total[3],
+                    total[1] / total[3],
+                    total[2] / total[3],
+                ]
+            } else {
+                [0.0; 3]
+            });
+        }
+    }
+    out
 }
 
 /// A fitted polynomial: its basis and coefficients.

@@ -402,9 +402,15 @@ pub fn cloud_mask(
     Ok(mask)
 }
 
+/// Radius in pixels of the window over which [`fill_sky`] averages the known pixels' departures
+/// from the trend before the fill: an 8-bit photo's sky changes code in steps, and a fill that
+/// followed each step at the region's edge would carry up to half a code of error into it.
+pub const SKY_SMOOTH_RADIUS: usize = 6;
+
 /// The sky behind a region: `linear` with every pixel of `fill_region` replaced by the harmonic
-/// fill from the pixels outside it, added to a robust trend (see the [module docs](self)). Pixels
-/// outside the region are returned unchanged; filled values are clamped at 0.
+/// fill from the pixels outside it (their departures from a robust trend averaged over
+/// [`SKY_SMOOTH_RADIUS`]), added to the trend (see the [module docs](self)). Pixels outside the
+/// region are returned unchanged; filled values are clamped at 0.
 ///
 /// The fill reproduces a sky linear in the pixel coordinates, a constant one included, to f32
 /// rounding, and a smooth one (a gradient seen through a pinhole camera) closely.
@@ -454,8 +460,126 @@ pub fn fill_sky(
             y: p / width,
         });
     }
-    let (filled, _) = fill::harmonic_fill(linear, width, height, fill_region, true, true);
+    let (filled, _) = fill::harmonic_fill(
+        linear,
+        width,
+        height,
+        fill_region,
+        true,
+        true,
+        SKY_SMOOTH_RADIUS,
+    );
     Ok(filled)
+}
+
+/// [`fill_sky`] for a photo whose pixels' ray directions are known: first the sky model of the
+/// scene file is fitted to the pixels outside the region by least squares, per channel (the
+/// gradient `horizon + (zenith - horizon) * max(dir.y, 0)`, a constant when no ray looks up), then
+/// what it leaves is filled by [`fill_sky`]'s harmonic fill and added back. The model carries the
+/// sky's kink at the horizon, which no smooth function of the pixel coordinates follows, so a
+/// gradient sky is filled to within the photo's quantisation.
+///
+/// `directions` holds each pixel's unit ray direction, row major.
+///
+/// # Errors
+/// As [`fill_sky`], and [`PhotoError::SizeMismatch`] when `directions` does not match the size.
+///
+/// ```
+/// use cloudfit_atmosphere::photo::fill_sky_along;
+///
+/// // A gradient sky with its horizon across the middle row, and a hole over it.
+/// let (width, height) = (40, 30);
+/// let directions: Vec<[f32; 3]> = (0..width * height)
+///     .map(|p| {
+///         let v = 0.5 - (p / width) as f32 / height as f32;
+///         let u = (p % width) as f32 / width as f32 - 0.5;
+///         let n = (1.0 + u * u + v * v).sqrt();
+///         [u / n, v / n, 1.0 / n]
+///     })
+///     .collect();
+/// let sky: Vec<[f32; 3]> = directions
+///     .iter()
+///     .map(|d| [0, 1, 2].map(|c| 0.7 - (0.5 - 0.1 * c as f32) * d[1].max(0.0)))
+///     .collect();
+/// let hole: Vec<bool> = (0..width * height)
+///     .map(|p| (12..28).contains(&(p % width)) && (8..22).contains(&(p / width)))
+///     .collect();
+/// let filled = fill_sky_along(&sky, width, height, &hole, &directions)?;
+/// for p in 0..width * height {
+///     assert!((filled[p][0] - sky[p][0]).abs() < 1e-4);
+/// }
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn fill_sky_along(
+    linear: &[[f32; 3]],
+    width: usize,
+    height: usize,
+    fill_region: &[bool],
+    directions: &[[f32; 3]],
+) -> Result<Vec<[f32; 3]>, PhotoError> {
+    check_size("linear", width, height, linear.len())?;
+    check_size("fill_region", width, height, fill_region.len())?;
+    check_size("directions", width, height, directions.len())?;
+    // Validates the rest (an empty sky, non-finite values) before anything is fitted.
+    fill_sky(linear, width, height, fill_region)?;
+    let up = |p: usize| f64::from(directions[p][1]).max(0.0);
+    // Normal equations of sky = horizon (1 - m) + zenith m, m = max(dir.y, 0).
+    let mut gram = [0.0f64; 3];
+    let mut cross = [[0.0f64; 2]; 3];
+    for p in (0..width * height).filter(|&p| !fill_region[p]) {
+        let m = up(p);
+        gram[0] += (1.0 - m) * (1.0 - m);
+        gram[1] += (1.0 - m) * m;
+        gram[2] += m * m;
+        for c in 0..3 {
+            let v = f64::from(linear[p][c]);
+            cross[c][0] += (1.0 - m) * v;
+            cross[c][1] += m * v;
+        }
+    }
+    let det = gram[0] * gram[2] - gram[1] * gram[1];
+    let model: [[f64; 2]; 3] = [0, 1, 2].map(|c| {
+        if det > 1e-9 * (gram[0] * gram[2]).max(1e-300) {
+            [
+                (cross[c][0] * gram[2] - cross[c][1] * gram[1]) / det,
+                (cross[c][1] * gram[0] - cross[c][0] * gram[1]) / det,
+            ]
+        } else {
+            // No ray looks up (or all do): one constant.
+            let total = gram[0] + 2.0 * gram[1] + gram[2];
+            let mean = (cross[c][0] + cross[c][1]) / total.max(1e-300);
+            [mean, mean]
+        }
+    });
+    let model_at = |p: usize| -> [f32; 3] {
+        let m = up(p);
+        [0, 1, 2].map(|c| (model[c][0] * (1.0 - m) + model[c][1] * m) as f32)
+    };
+    let residual: Vec<[f32; 3]> = (0..width * height)
+        .map(|p| {
+            let fitted = model_at(p);
+            [0, 1, 2].map(|c| linear[p][c] - fitted[c])
+        })
+        .collect();
+    let (filled_residual, _) = fill::harmonic_fill(
+        &residual,
+        width,
+        height,
+        fill_region,
+        false,
+        true,
+        SKY_SMOOTH_RADIUS,
+    );
+    Ok((0..width * height)
+        .map(|p| {
+            if fill_region[p] {
+                let fitted = model_at(p);
+                [0, 1, 2].map(|c| (fitted[c] + filled_residual[p][c]).max(0.0))
+            } else {
+                linear[p]
+            }
+        })
+        .collect())
 }
 
 /// The sky behind a photo's cloud as a [`Sky::Image`]: the photo decoded to linear RGB, its

@@ -442,8 +442,8 @@ fn local_model(
         if unknown.iter().all(|&u| u) {
             continue;
         }
-        let (with_trend, _) = harmonic_fill(&means, cells_x, cells_y, &unknown, false, true);
-        let (flat, _) = harmonic_fill(&means, cells_x, cells_y, &unknown, false, false);
+        let (with_trend, _) = harmonic_fill(&means, cells_x, cells_y, &unknown, false, true, 0);
+        let (flat, _) = harmonic_fill(&means, cells_x, cells_y, &unknown, false, false, 0);
         let distance =
             |a: [f32; 3], b: [f32; 3]| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0_f32, f32::max);
         let model = (0..cells_x * cells_y)
@@ -496,7 +496,7 @@ fn model_error(photo: &Photo, means: &[[f32; 3]], unknown: &[bool]) -> [f32; 3] 
     if holdout_unknown.iter().all(|&u| u) {
         return [0.0; 3];
     }
-    let (predicted, _) = harmonic_fill(means, cells_x, cells_y, &holdout_unknown, false, true);
+    let (predicted, _) = harmonic_fill(means, cells_x, cells_y, &holdout_unknown, false, true, 0);
     let mut errors: Vec<f32> = Vec::with_capacity(held.len());
     [0, 1, 2].map(|k| {
         errors.clear();

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use cloudfit_estimate::{
-    DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, SearchConfig, SynthSpec, compare,
+    Comparison, DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, SearchConfig, SynthSpec, compare,
     run_estimate, synth_case, write_synth_case,
 };
 use cloudfit_integrator::Params;
@@ -68,7 +68,36 @@ fn recovers_a_small_synthetic_case_within_two_percent() {
         air_extinction: [0.4177, 0.7362, 1.2519],
     };
     let spec = small_spec(truth);
-    let estimate = estimate(&spec, SearchConfig::default_with_seed(5), "default");
+    // The histogram search (the photo's mask and the render's agree, so the automatic choice
+    // would compare pixels).
+    let search = SearchConfig {
+        comparison: Comparison::Histograms,
+        ..SearchConfig::default_with_seed(5)
+    };
+    let estimate = estimate(&spec, search, "default");
+    for (name, t, e, error) in compare(&truth, &estimate) {
+        println!(
+            "{name}: truth {t:.4} estimate {e:.4} error {:.3}%",
+            100.0 * error
+        );
+        assert!(error < 0.02, "{name}: truth {t} estimate {e}");
+    }
+}
+
+#[test]
+fn pixel_comparison_recovers_a_small_synthetic_case_within_two_percent() {
+    let truth = Params {
+        extinction: 0.3821,
+        albedo: 0.7012,
+        ambient: 0.1544,
+        air_extinction: [0.2977, 0.8362, 1.4519],
+    };
+    let spec = small_spec(truth);
+    let search = SearchConfig {
+        comparison: Comparison::Pixels,
+        ..SearchConfig::default_with_seed(5)
+    };
+    let estimate = estimate(&spec, search, "pixels");
     for (name, t, e, error) in compare(&truth, &estimate) {
         println!(
             "{name}: truth {t:.4} estimate {e:.4} error {:.3}%",
