@@ -268,6 +268,11 @@ pub fn run_estimate(
     };
     timings.photo = t.elapsed().as_secs_f64();
 
+    let mut search_config = job.search.clone();
+    if search_config.sun.pixel_block == 0 {
+        search_config.sun.pixel_block = if is_jpeg(&job.photo) { 4 } else { 1 };
+    }
+
     // Precompute once.
     let stage = Stage::new(&scene, w, h, work_sky, &job.precompute)?;
     let (sun_direction, sun_estimate) = match given_sun {
@@ -275,7 +280,7 @@ pub fn run_estimate(
         None => {
             let t = Instant::now();
             let linear = decode(&work_photo.codes);
-            let config = &job.search;
+            let config = &search_config;
             let ranges = crate::FitRanges {
                 extinction: config.extinction,
                 albedo: config.albedo,
@@ -315,12 +320,8 @@ pub fn run_estimate(
     let t = Instant::now();
     let sun_depth = stage.sun_depth(sun_direction, &job.precompute.sun)?;
     timings.sun_depth = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    let samples = stage.view_samples(&sun_depth, &job.precompute.view)?;
-    timings.view_samples = t.elapsed().as_secs_f64();
 
     let sky_image = stage.sky_image();
-    let mut search_config = job.search.clone();
     search_config.fit_sky_level = sky_from_photo;
     let mut compared_mask = work_mask.clone();
     if job.mask.is_none() {
@@ -352,18 +353,34 @@ pub fn run_estimate(
     }
     // The photo's histograms over its compared cloud pixels.
     let target = target_histograms(&work_photo.codes, &compared_mask)?;
-    let sky_per_cloud: Vec<[f32; 3]> = samples
-        .cloud_pixels()
-        .iter()
-        .map(|&p| sky_image[p as usize])
-        .collect();
     // Pixel by pixel when the photo shows the volume's own cloud (or when asked).
-    let overlap = mask_overlap(&compared_mask, &samples.cloud_mask());
+    let t = Instant::now();
+    let render_mask = stage.cloud_pixels(&job.precompute.view);
+    let overlap = mask_overlap(&compared_mask, &render_mask);
     let match_pixels = match search_config.comparison {
         crate::Comparison::Pixels => true,
         crate::Comparison::Histograms => false,
         crate::Comparison::Auto => sun_estimate.is_some() || overlap >= crate::PIXEL_MATCH_OVERLAP,
     };
+    // The pixel fit needs the samples of the pixels it compares only.
+    let samples = if match_pixels {
+        let fitted = crate::sun::usable_pixels(
+            &decode(&work_photo.codes),
+            &work_mask,
+            search_config.sun.final_pixels,
+            w,
+            search_config.sun.pixel_block,
+        );
+        stage.view_samples_of(&sun_depth, &fitted, &job.precompute.view)?
+    } else {
+        stage.view_samples(&sun_depth, &job.precompute.view)?
+    };
+    timings.view_samples = t.elapsed().as_secs_f64();
+    let sky_per_cloud: Vec<[f32; 3]> = samples
+        .cloud_pixels()
+        .iter()
+        .map(|&p| sky_image[p as usize])
+        .collect();
     let result: SearchResult = if match_pixels {
         let mut result = crate::search::search_pixels(
             &samples,
@@ -438,7 +455,7 @@ pub fn run_estimate(
         photo_size: [full_w, full_h],
         working_size: [w, h],
         photo_cloud_pixels,
-        render_cloud_pixels: samples.cloud_pixel_count(),
+        render_cloud_pixels: render_mask.iter().filter(|&&m| m).count(),
         view_samples: samples.sample_count(),
         mask: if job.mask.is_some() {
             "given"
@@ -465,6 +482,16 @@ pub fn run_estimate(
     let report = EstimateReport { timings, ..report };
     cloudfit_scene::write_json(&job.out_dir.join("report.json"), &report).map_err(scene_error)?;
     Ok(report)
+}
+
+/// Whether the file at `path` is a JPEG (it starts with the JPEG start-of-image marker).
+fn is_jpeg(path: &Path) -> bool {
+    use std::io::Read;
+    let mut magic = [0u8; 3];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .is_ok()
+        && magic == [0xFF, 0xD8, 0xFF]
 }
 
 /// Intersection over union of two masks (1 when both are empty).

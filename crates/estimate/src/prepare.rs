@@ -2,7 +2,9 @@
 
 use cloudfit_atmosphere::Sky;
 use cloudfit_integrator::{Image, Params, RenderConfig, Setup, render};
-use cloudfit_lightpath::{Camera, Medium, SunDepth, SunDepthConfig, ViewConfig, ViewSamples};
+use cloudfit_lightpath::{
+    Camera, Medium, SunDepth, SunDepthConfig, ViewConfig, ViewPaths, ViewSamples,
+};
 use cloudfit_scene::Scene;
 use cloudfit_volume::{DensityGrid, Occupancy};
 use glam::DVec3;
@@ -114,6 +116,28 @@ impl Stage {
     ) -> Result<ViewSamples, EstimateError> {
         ViewSamples::new(&self.medium(), &self.camera, sun_depth, config)
             .map_err(|e| EstimateError::Setup(e.to_string()))
+    }
+
+    /// The view samples of the pixels `pixels` (row-major indices) under `sun_depth`: those
+    /// whose ray meets the cloud, in the order given.
+    ///
+    /// # Errors
+    /// [`EstimateError::Setup`] when there are too many samples.
+    pub fn view_samples_of(
+        &self,
+        sun_depth: &SunDepth,
+        pixels: &[u32],
+        config: &ViewConfig,
+    ) -> Result<ViewSamples, EstimateError> {
+        let paths = ViewPaths::new(&self.medium(), &self.camera, pixels, config)
+            .map_err(|e| EstimateError::Setup(e.to_string()))?;
+        Ok(paths.samples(&self.grid, sun_depth))
+    }
+
+    /// Which pixels see the cloud, row major (an early-stopping march, see
+    /// [`cloudfit_lightpath::cloud_pixels`]).
+    pub fn cloud_pixels(&self, config: &ViewConfig) -> Vec<bool> {
+        cloudfit_lightpath::cloud_pixels(&self.medium(), &self.camera, config)
     }
 
     /// The full-quality render for `params` under `sun_depth`.

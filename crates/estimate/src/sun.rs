@@ -63,7 +63,16 @@ pub struct SunSearchConfig {
     pub stages: Vec<SunStage>,
     /// Cloud pixels of the final pixel fit, on the full precomputation at the direction found.
     pub final_pixels: usize,
+    /// Compare the means of `pixel_block x pixel_block` squares of pixels (all inside the
+    /// cloud, aligned to the image's grid, so to JPEG's 8 x 8 blocks) rather than single pixels:
+    /// a JPEG drops the finest detail, which a per-pixel fit would read as a weaker light (on
+    /// the validate cases' noisy JPEGs, 1: up to 17 % error, 2: 11 %, 4: 3.8 %, 8: 5.4 %, fewer
+    /// blocks fitting inside the cloud). 0 chooses: 4 for a JPEG photo, 1 otherwise.
+    pub pixel_block: usize,
 }
+
+/// Fewest pixels (or blocks) a pixel fit compares.
+const MIN_GROUPS: usize = 12;
 
 impl Default for SunSearchConfig {
     fn default() -> Self {
@@ -101,6 +110,7 @@ impl Default for SunSearchConfig {
                 },
             ],
             final_pixels: 30_000,
+            pixel_block: 0,
         }
     }
 }
@@ -174,10 +184,61 @@ fn spread_directions(count: usize, min_elevation_deg: f64, max_elevation_deg: f6
 }
 
 /// The photo's side of the pixel fit: per compared pixel, the photo's linear radiance and the
-/// sky behind it.
+/// sky behind it, the pixels in groups (single pixels, or the pixels of one block) whose means
+/// are compared.
 struct PixelData {
     photo: Vec<[f32; 3]>,
     sky: Vec<[f32; 3]>,
+    /// Group `g` is `groups[g]..groups[g + 1]`.
+    groups: Vec<u32>,
+}
+
+impl PixelData {
+    /// The data of `pixels` (row-major indices, each block's pixels one after another when
+    /// `block > 1`), grouped by `block x block` squares of the image; blocks that are not
+    /// complete are left out. Returns the data and the positions in `pixels` it kept.
+    fn grouped(
+        pixels: &[u32],
+        width: usize,
+        block: usize,
+        photo: impl Fn(usize) -> [f32; 3],
+        sky: impl Fn(usize) -> [f32; 3],
+    ) -> (Self, Vec<u32>) {
+        let block = block.max(1);
+        let block_of = |p: u32| {
+            let p = p as usize;
+            ((p / width.max(1)) / block, (p % width.max(1)) / block)
+        };
+        let mut data = PixelData {
+            photo: Vec::with_capacity(pixels.len()),
+            sky: Vec::with_capacity(pixels.len()),
+            groups: vec![0],
+        };
+        let mut kept = Vec::with_capacity(pixels.len());
+        let mut start = 0;
+        while start < pixels.len() {
+            let id = block_of(pixels[start]);
+            let mut end = start + 1;
+            while end < pixels.len() && block_of(pixels[end]) == id {
+                end += 1;
+            }
+            if end - start == block * block {
+                for position in start..end {
+                    data.photo.push(photo(position));
+                    data.sky.push(sky(position));
+                    kept.push(position as u32);
+                }
+                data.groups.push(data.photo.len() as u32);
+            }
+            start = end;
+        }
+        (data, kept)
+    }
+
+    /// Number of groups compared.
+    fn group_count(&self) -> usize {
+        self.groups.len() - 1
+    }
 }
 
 /// Sums of products over the pixels, for one channel, of the photo's radiance `y` and the
@@ -465,17 +526,21 @@ struct Fit {
 fn sums_for(terms: &CloudTerms, data: &PixelData, sun_color: [f64; 3]) -> [ChannelSums; 3] {
     let mut sums = [ChannelSums::default(); 3];
     for (c, s) in sums.iter_mut().enumerate() {
-        for i in 0..data.photo.len() {
-            let sky = f64::from(data.sky[i][c]);
-            s.add(
-                f64::from(data.photo[i][c]),
-                [
-                    sky,
-                    sun_color[c] * f64::from(terms.sun[i]),
-                    sun_color[c] * f64::from(terms.ambient[i]),
-                    sky * (f64::from(terms.transmittance[i]) - 1.0),
-                ],
-            );
+        for group in data.groups.windows(2) {
+            let (first, last) = (group[0] as usize, group[1] as usize);
+            // The group's means of the photo and of the regressors.
+            let mut y = 0.0;
+            let mut x = [0.0f64; 4];
+            for i in first..last {
+                let sky = f64::from(data.sky[i][c]);
+                y += f64::from(data.photo[i][c]);
+                x[0] += sky;
+                x[1] += sun_color[c] * f64::from(terms.sun[i]);
+                x[2] += sun_color[c] * f64::from(terms.ambient[i]);
+                x[3] += sky * (f64::from(terms.transmittance[i]) - 1.0);
+            }
+            let n = (last - first).max(1) as f64;
+            s.add(y / n, x.map(|v| v / n));
         }
     }
     sums
@@ -557,18 +622,48 @@ fn fit_extinction(
 }
 
 /// The pixels compared: the photo's cloud pixels, none clipped in any channel, a stratified
-/// subset of at most `max` (row-major indices, increasing).
-fn usable_pixels(photo: &[[f32; 3]], photo_mask: &[bool], max: usize) -> Vec<u32> {
-    let usable: Vec<u32> = (0..photo_mask.len().min(photo.len()))
-        .filter(|&p| photo_mask[p] && photo[p].iter().all(|&v| v < 0.999))
-        .map(|p| p as u32)
-        .collect();
-    if usable.len() <= max.max(1) {
-        return usable;
+/// subset of at most `max` (row-major indices, increasing). With `block > 1`, the pixels of the
+/// complete `block x block` squares of the image whose every pixel qualifies, square by square,
+/// whole squares subsampled.
+pub(crate) fn usable_pixels(
+    photo: &[[f32; 3]],
+    photo_mask: &[bool],
+    max: usize,
+    width: usize,
+    block: usize,
+) -> Vec<u32> {
+    let n = photo_mask.len().min(photo.len());
+    let usable = |p: usize| photo_mask[p] && photo[p].iter().all(|&v| v < 0.999);
+    let stratified = |items: &[u32], count: usize| -> Vec<u32> {
+        if items.len() <= count.max(1) {
+            return items.to_vec();
+        }
+        let stride = items.len() as f64 / count.max(1) as f64;
+        (0..count.max(1))
+            .map(|i| items[(((i as f64 + 0.5) * stride) as usize).min(items.len() - 1)])
+            .collect()
+    };
+    if block <= 1 || width == 0 {
+        let all: Vec<u32> = (0..n).filter(|&p| usable(p)).map(|p| p as u32).collect();
+        return stratified(&all, max);
     }
-    let stride = usable.len() as f64 / max.max(1) as f64;
-    (0..max.max(1))
-        .map(|i| usable[(((i as f64 + 0.5) * stride) as usize).min(usable.len() - 1)])
+    let height = n / width;
+    let (blocks_x, blocks_y) = (width / block, height / block);
+    let complete: Vec<u32> = (0..blocks_x * blocks_y)
+        .filter(|&b| {
+            let (bx, by) = (b % blocks_x, b / blocks_x);
+            (0..block * block)
+                .all(|k| usable((by * block + k / block) * width + bx * block + k % block))
+        })
+        .map(|b| b as u32)
+        .collect();
+    stratified(&complete, max / (block * block))
+        .into_iter()
+        .flat_map(|b| {
+            let (bx, by) = (b as usize % blocks_x, b as usize / blocks_x);
+            (0..block * block)
+                .map(move |k| ((by * block + k / block) * width + bx * block + k % block) as u32)
+        })
         .collect()
 }
 
@@ -590,21 +685,17 @@ pub(crate) fn fit_pixels(
     ranges: &FitRanges,
     config: &SunSearchConfig,
 ) -> Result<(Params, usize), EstimateError> {
-    let wanted = usable_pixels(photo, photo_mask, usize::MAX);
+    let block = config.pixel_block.max(1);
+    let wanted = usable_pixels(photo, photo_mask, usize::MAX, samples.width(), block);
     let mut is_wanted = vec![false; photo.len()];
     for &p in &wanted {
         is_wanted[p as usize] = true;
     }
+    // The samples' cloud pixels come in the order they were asked for (block by block).
     let candidates: Vec<u32> = (0..samples.cloud_pixel_count() as u32)
         .filter(|&i| is_wanted[samples.cloud_pixels()[i as usize] as usize])
         .collect();
-    if candidates.len() < 50 {
-        return Err(EstimateError::Input(format!(
-            "only {} of the photo's cloud pixels see the volume's cloud: too few to fit",
-            candidates.len()
-        )));
-    }
-    let subset: Vec<u32> = if candidates.len() > config.final_pixels.max(1) {
+    let subset: Vec<u32> = if block == 1 && candidates.len() > config.final_pixels.max(1) {
         let stride = candidates.len() as f64 / config.final_pixels.max(1) as f64;
         (0..config.final_pixels.max(1))
             .map(|i| candidates[(((i as f64 + 0.5) * stride) as usize).min(candidates.len() - 1)])
@@ -612,16 +703,29 @@ pub(crate) fn fit_pixels(
     } else {
         candidates
     };
-    let data = PixelData {
-        photo: subset
-            .iter()
-            .map(|&i| photo[samples.cloud_pixels()[i as usize] as usize])
-            .collect(),
-        sky: subset
-            .iter()
-            .map(|&i| sky_per_cloud_pixel[i as usize])
-            .collect(),
-    };
+    let pixels: Vec<u32> = subset
+        .iter()
+        .map(|&i| samples.cloud_pixels()[i as usize])
+        .collect();
+    let (data, kept) = PixelData::grouped(
+        &pixels,
+        samples.width(),
+        block,
+        |k| photo[pixels[k] as usize],
+        |k| sky_per_cloud_pixel[subset[k] as usize],
+    );
+    if data.group_count() < MIN_GROUPS {
+        return Err(EstimateError::Input(format!(
+            "only {} of the photo's cloud {} see the volume's cloud: too few to fit",
+            data.group_count(),
+            if block == 1 {
+                "pixels".to_string()
+            } else {
+                format!("{block}x{block} blocks")
+            }
+        )));
+    }
+    let subset: Vec<u32> = kept.iter().map(|&k| subset[k as usize]).collect();
     let evaluator = Evaluator::with_subset(samples, subset, EvaluatorConfig::default());
     let fit = fit_extinction(&evaluator, &data, sun_color, ranges, 9, 24, None);
     let air_distance = air_distance.max(1e-300);
@@ -657,7 +761,9 @@ pub fn estimate_sun(
 ) -> Result<SunEstimate, EstimateError> {
     let start = Instant::now();
     // The photo's cloud pixels that are not clipped in any channel, a stratified subset.
-    let chosen = usable_pixels(photo, photo_mask, config.pixels);
+    let block = config.pixel_block.max(1);
+    let width = stage.camera.width();
+    let chosen = usable_pixels(photo, photo_mask, config.pixels, width, block);
     let medium = stage.medium();
     let paths = ViewPaths::new(
         &medium,
@@ -668,21 +774,29 @@ pub fn estimate_sun(
         },
     )
     .map_err(|e| EstimateError::Setup(e.to_string()))?;
-    let kept = paths.cloud_pixels();
-    if kept.len() < 50 {
+    let paths_pixels = paths.cloud_pixels();
+    let (data, kept) = PixelData::grouped(
+        paths_pixels,
+        width,
+        block,
+        |k| photo[paths_pixels[k] as usize],
+        |k| sky[paths_pixels[k] as usize],
+    );
+    if data.group_count() < MIN_GROUPS {
         return Err(EstimateError::Input(format!(
-            "only {} of the photo's cloud pixels see the volume's cloud: the sun's direction cannot be estimated (check the camera, or give sun.direction)",
-            kept.len()
+            "only {} of the photo's cloud {} see the volume's cloud: the sun's direction cannot be estimated (check the camera, or give sun.direction)",
+            data.group_count(),
+            if block == 1 {
+                "pixels".to_string()
+            } else {
+                format!("{block}x{block} blocks")
+            }
         )));
     }
-    let data = PixelData {
-        photo: kept.iter().map(|&p| photo[p as usize]).collect(),
-        sky: kept.iter().map(|&p| sky[p as usize]).collect(),
-    };
     let sun_color = stage.sun_color;
     let mut evaluated = 0usize;
     let mut history: Vec<(f64, f64)> = Vec::new();
-    let rms_of = |residual: f64| (residual.max(0.0) / (3 * data.photo.len()) as f64).sqrt();
+    let rms_of = |residual: f64| (residual.max(0.0) / (3 * data.group_count()) as f64).sqrt();
     let total_steps = config.coarse_directions
         + config
             .stages
@@ -697,7 +811,7 @@ pub fn estimate_sun(
      -> Result<Fit, EstimateError> {
         let sun = stage.sun_depth(direction, lattice)?;
         let samples = paths.samples(&stage.grid, &sun);
-        let evaluator = Evaluator::new(&samples, EvaluatorConfig::default());
+        let evaluator = Evaluator::with_subset(&samples, kept.clone(), EvaluatorConfig::default());
         evaluated += 1;
         progress(evaluated, total_steps);
         let fit = match around {
@@ -885,6 +999,31 @@ mod tests {
     }
 
     #[test]
+    fn blocks_are_whole_squares_inside_the_mask() {
+        // A 12 x 8 image whose mask is a 9 x 7 rectangle at (1, 1): of the six 4 x 4 blocks
+        // only the one at (4..8, 4..8) lies inside it.
+        let (w, h) = (12, 8);
+        let mask: Vec<bool> = (0..w * h)
+            .map(|p| (1..10).contains(&(p % w)) && (1..8).contains(&(p / w)))
+            .collect();
+        let mut photo = vec![[0.5f32; 3]; w * h];
+        let pixels = usable_pixels(&photo, &mask, usize::MAX, w, 4);
+        let expected: Vec<u32> = (4..8)
+            .flat_map(|y| (4..8).map(move |x| (y * w + x) as u32))
+            .collect();
+        assert_eq!(pixels, expected);
+        // A clipped pixel spoils its block.
+        photo[5 * w + 6] = [1.0, 0.5, 0.5];
+        assert!(usable_pixels(&photo, &mask, usize::MAX, w, 4).is_empty());
+        // Groups: complete blocks only, in the order given.
+        let mut given = expected.clone();
+        given.push(0);
+        let (data, kept) = PixelData::grouped(&given, w, 4, |_| [0.1; 3], |_| [0.2; 3]);
+        assert_eq!(data.group_count(), 1);
+        assert_eq!(kept, (0..16).collect::<Vec<u32>>());
+    }
+
+    #[test]
     fn linear_fit_recovers_exact_data() {
         // Synthetic regressors and data made from known albedo, ambient, transmittances and sky
         // scales.
@@ -986,18 +1125,15 @@ mod recovery {
             .unwrap();
         let samples = paths.samples(&stage.grid, &sun);
         let sky_image = stage.sky_image();
-        let data = PixelData {
-            photo: paths
-                .cloud_pixels()
-                .iter()
-                .map(|&p| case.photo[p as usize].map(srgb_decode))
-                .collect(),
-            sky: paths
-                .cloud_pixels()
-                .iter()
-                .map(|&p| sky_image[p as usize])
-                .collect(),
-        };
+        let kept = paths.cloud_pixels();
+        let (data, positions) = PixelData::grouped(
+            kept,
+            spec.width,
+            1,
+            |k| case.photo[kept[k] as usize].map(srgb_decode),
+            |k| sky_image[kept[k] as usize],
+        );
+        assert_eq!(positions.len(), kept.len());
         let evaluator = Evaluator::new(&samples, EvaluatorConfig::default());
         let terms = evaluator.terms(spec.truth.extinction);
         let sums = sums_for(&terms, &data, stage.sun_color);

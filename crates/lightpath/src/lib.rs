@@ -42,4 +42,6 @@ pub use camera::Camera;
 pub use error::LightpathError;
 pub use march::{Medium, Segment, line_density_depth};
 pub use sun::{SunDepth, SunDepthConfig};
-pub use view::{CLOUD_DEPTH_THRESHOLD, ViewConfig, ViewPaths, ViewSample, ViewSamples};
+pub use view::{
+    CLOUD_DEPTH_THRESHOLD, ViewConfig, ViewPaths, ViewSample, ViewSamples, cloud_pixels,
+};

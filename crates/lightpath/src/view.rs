@@ -227,6 +227,38 @@ struct RowSamples {
     sun_end: Vec<f32>,
 }
 
+/// Which pixels of `camera` see the cloud (row major): the rays whose density depth, marched
+/// with segments of at most `config.step` voxels, exceeds [`CLOUD_DEPTH_THRESHOLD`]. Each ray
+/// stops as soon as it does, so this costs far less than [`ViewSamples::new`]; at the same step
+/// it gives the same pixels.
+pub fn cloud_pixels(medium: &Medium<'_>, camera: &Camera, config: &ViewConfig) -> Vec<bool> {
+    let grid = medium.grid();
+    let step = config.step.max(1e-3) * grid.voxel_size().min_element();
+    let (width, height) = (camera.width(), camera.height());
+    (0..width * height)
+        .into_par_iter()
+        .with_min_len(width.max(1))
+        .map(|p| {
+            let direction = camera.ray_direction(p % width, p / width);
+            let mut depth = 0.0f64;
+            medium.march_while(
+                camera.position(),
+                direction,
+                0.0,
+                f64::INFINITY,
+                step,
+                |segment| {
+                    if segment.mass > 0.0 {
+                        depth += segment.mass;
+                    }
+                    depth <= CLOUD_DEPTH_THRESHOLD
+                },
+            );
+            depth > CLOUD_DEPTH_THRESHOLD
+        })
+        .collect()
+}
+
 /// The sun-independent part of [`ViewSamples`] for chosen pixels: where each view segment lies
 /// and its density mass. A search over sun directions marches the view rays once, keeps their
 /// paths, and only looks up the sun depth along them for each direction it tries
@@ -436,5 +468,7 @@ mod tests {
             }
         }
         assert_eq!(seen, samples.cloud_pixel_count());
+        // The early-stopping march finds the same cloud pixels.
+        assert_eq!(cloud_pixels(&medium, &camera, &config), full.cloud_mask());
     }
 }
