@@ -355,7 +355,10 @@ pub fn run_estimate(
     let target = target_histograms(&work_photo.codes, &compared_mask)?;
     // Pixel by pixel when the photo shows the volume's own cloud (or when asked).
     let t = Instant::now();
-    let render_mask = stage.cloud_pixels(&job.precompute.view);
+    // Which pixels see the cloud, for the choice and the report: a coarser march suffices.
+    let render_mask = stage.cloud_pixels(&cloudfit_lightpath::ViewConfig {
+        step: job.precompute.view.step.max(0.5),
+    });
     let overlap = mask_overlap(&compared_mask, &render_mask);
     let match_pixels = match search_config.comparison {
         crate::Comparison::Pixels => true,
@@ -371,7 +374,13 @@ pub fn run_estimate(
             w,
             search_config.sun.pixel_block,
         );
-        stage.view_samples_of(&sun_depth, &fitted, &job.precompute.view)?
+        stage.view_samples_of(
+            &sun_depth,
+            &fitted,
+            &cloudfit_lightpath::ViewConfig {
+                step: search_config.sun.fit_view_step,
+            },
+        )?
     } else {
         stage.view_samples(&sun_depth, &job.precompute.view)?
     };

@@ -63,6 +63,10 @@ pub struct SunSearchConfig {
     pub stages: Vec<SunStage>,
     /// Cloud pixels of the final pixel fit, on the full precomputation at the direction found.
     pub final_pixels: usize,
+    /// Longest view segment of the final pixel fit's samples, in voxels (on the paper-scale
+    /// validate case, worst parameter error 0.648 % at 0.125, 0.653 % at 0.25, 0.676 % at 0.5;
+    /// view samples 3.6, 2.1 and 1.4 s).
+    pub fit_view_step: f64,
     /// Compare the means of `pixel_block x pixel_block` squares of pixels (all inside the
     /// cloud, aligned to the image's grid, so to JPEG's 8 x 8 blocks) rather than single pixels:
     /// a JPEG drops the finest detail, which a per-pixel fit would read as a weaker light (on
@@ -109,7 +113,8 @@ impl Default for SunSearchConfig {
                     step_deg: 1.5,
                 },
             ],
-            final_pixels: 30_000,
+            final_pixels: 12_000,
+            fit_view_step: 0.25,
             pixel_block: 0,
         }
     }
