@@ -1,17 +1,21 @@
 //! Repository automation: `cargo xtask <task>`.
 //!
-//! - `synth --seed N --out DIR`: write a complete synthetic case (volume, scene, truth, photo,
-//!   mask).
-//! - `validate [--quick]`: estimate seeded synthetic cases back, print a table of truth, estimate
-//!   and relative error, and fail when any parameter is off by more than 2 %.
+//! - `synth --seed N --out DIR [--noisy-jpeg]`: write a complete synthetic case (volume, scene,
+//!   truth, photo, mask); with `--noisy-jpeg` the photo is `photo.jpg`, with sensor noise and
+//!   JPEG compression.
+//! - `validate [--quick] [--only MODE]`: estimate seeded synthetic cases back, print a table of
+//!   truth, estimate and relative error, and fail when any parameter is off by more than its
+//!   case's bound: 2 % for the exact photos (modes `mask` and `auto`), 5 % for the noisy JPEG
+//!   photos (mode `jpeg`). `--only MODE` runs the cases of one mode; `--compare auto|pixels|
+//!   histograms` sets how each estimate compares the render with the photo (default auto).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
 use cloudfit_estimate::{
-    DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, SearchConfig, SynthSpec, compare,
-    run_estimate, synth_case, write_synth_case,
+    Comparison, DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, SearchConfig, SynthCase,
+    SynthSpec, compare, run_estimate, synth_case, write_synth_case,
 };
 use cloudfit_integrator::Params;
 use cloudfit_scene::SkySpec;
@@ -50,7 +54,11 @@ fn main() -> anyhow::Result<()> {
             } else {
                 well_exposed_case(seed, flag("--paper-scale"))?
             };
-            let files = write_synth_case(&case, &out, flag("--sky-from-photo"))?;
+            let files = if flag("--noisy-jpeg") {
+                case.write_noisy_jpeg(&out, flag("--sky-from-photo"), noise_seed(seed))?
+            } else {
+                write_synth_case(&case, &out, flag("--sky-from-photo"))?
+            };
             println!(
                 "wrote {} (truth in {})",
                 out.display(),
@@ -58,18 +66,40 @@ fn main() -> anyhow::Result<()> {
             );
             Ok(())
         }
-        Some("validate") => validate(flag("--quick")),
+        Some("validate") => {
+            let comparison = match value("--compare").as_deref() {
+                None => None,
+                Some("auto") => Some(Comparison::Auto),
+                Some("pixels") => Some(Comparison::Pixels),
+                Some("histograms") => Some(Comparison::Histograms),
+                Some(other) => bail!("--compare takes auto, pixels or histograms, not {other:?}"),
+            };
+            validate(flag("--quick"), value("--only").as_deref(), comparison)
+        }
         Some("bench") => bench(flag("--quick")),
+        Some("noise-probe") => {
+            let seed: u64 = value("--seed").unwrap_or_else(|| "1".into()).parse()?;
+            let at = value("--at")
+                .map(|v| {
+                    v.split(',')
+                        .map(|x| x.parse::<f64>())
+                        .collect::<Result<Vec<_>, _>>()
+                })
+                .transpose()?;
+            noise_probe(seed, at)
+        }
         Some("probe") => {
             let seed: u64 = value("--seed").unwrap_or_else(|| "1".into()).parse()?;
             probe(&case_spec(seed, flag("--paper-scale")), flag("--emd"))
         }
         _ => {
             eprintln!(
-                "usage: cargo xtask synth --seed N --out DIR [--sky-from-photo] [--paper-scale] [--dims NX,NY,NZ] [--size W,H]"
+                "usage: cargo xtask synth --seed N --out DIR [--sky-from-photo] [--paper-scale] [--dims NX,NY,NZ] [--size W,H] [--noisy-jpeg]"
             );
             eprintln!("       cargo xtask probe --seed N [--paper-scale] [--emd]");
-            eprintln!("       cargo xtask validate [--quick]");
+            eprintln!(
+                "       cargo xtask validate [--quick] [--only mask|auto|jpeg] [--compare auto|pixels|histograms]"
+            );
             eprintln!("       cargo xtask bench [--quick]");
             bail!("unknown task")
         }
@@ -311,15 +341,97 @@ fn bench(quick: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn validate(quick: bool) -> anyhow::Result<()> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let work = root.join("target").join("validate");
+/// One case of `cargo xtask validate`: a synthetic case, how its photo is written and estimated,
+/// and the largest relative error allowed on any parameter.
+struct ValidateCase {
+    /// The case's name in the table (`seed 3`, `paper scale`).
+    name: String,
+    /// The table's mode label: `mask` (exact photo, mask given), `auto` (exact photo, mask and
+    /// sky found automatically), `jpeg` (noisy JPEG photo, mask given).
+    mode: &'static str,
+    seed: u64,
+    paper_scale: bool,
+    /// Largest relative error allowed.
+    bound: f64,
+}
+
+/// The exact-photo cases: seeds 1 to 10 and the paper-scale case, each with the mask given and
+/// with the mask and sky found automatically, within 2 % (`quick`: seeds 1 and 2).
+fn exact_photo_cases(quick: bool) -> Vec<ValidateCase> {
     let mut cases: Vec<(String, u64, bool)> = (1..=10)
         .map(|seed| (format!("seed {seed}"), seed, false))
         .collect();
     cases.push(("paper scale".into(), 11, true));
     if quick {
-        cases = vec![cases[0].clone(), cases[1].clone()];
+        cases.truncate(2);
+    }
+    cases
+        .into_iter()
+        .flat_map(|(name, seed, paper_scale)| {
+            ["mask", "auto"].map(|mode| ValidateCase {
+                name: name.clone(),
+                mode,
+                seed,
+                paper_scale,
+                bound: 0.02,
+            })
+        })
+        .collect()
+}
+
+/// Relative error allowed on the noisy JPEG cases.
+const NOISY_JPEG_BOUND: f64 = 0.05;
+
+/// The noisy JPEG cases: seeds 1, 4 and 7 at the small scale, their photos with sensor noise
+/// (sigma 2 codes) and JPEG compression (quality 85), the mask given, within 5 %.
+fn noisy_jpeg_cases() -> Vec<ValidateCase> {
+    [1, 4, 7]
+        .into_iter()
+        .map(|seed| ValidateCase {
+            name: format!("seed {seed}"),
+            mode: "jpeg",
+            seed,
+            paper_scale: false,
+            bound: NOISY_JPEG_BOUND,
+        })
+        .collect()
+}
+
+/// The seed of case `seed`'s sensor noise (its own stream, apart from the case's draws).
+fn noise_seed(seed: u64) -> u64 {
+    0x0015_E5E0 ^ seed
+}
+
+/// Writes `case`'s input files into `dir` as its mode asks.
+fn write_validate_input(
+    case: &ValidateCase,
+    synth: &cloudfit_estimate::SynthCase,
+    dir: &Path,
+) -> anyhow::Result<cloudfit_estimate::SynthFiles> {
+    Ok(match case.mode {
+        "jpeg" => synth.write_noisy_jpeg(dir, false, noise_seed(case.seed))?,
+        "auto" => write_synth_case(synth, dir, true)?,
+        _ => write_synth_case(synth, dir, false)?,
+    })
+}
+
+/// Runs the validate cases (`quick`: seeds 1 and 2 only; `only`: the cases of one mode), each
+/// estimate comparing the render with the photo as `comparison` says (the search's default when
+/// `None`).
+fn validate(quick: bool, only: Option<&str>, comparison: Option<Comparison>) -> anyhow::Result<()> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let work = root.join("target").join("validate");
+    let mut cases = exact_photo_cases(quick);
+    if !quick {
+        cases.extend(noisy_jpeg_cases());
+    }
+    if let Some(mode) = only {
+        if mode == "jpeg" {
+            // The noisy JPEG cases, even with --quick.
+            cases = noisy_jpeg_cases();
+        }
+        cases.retain(|c| c.mode == mode);
+        anyhow::ensure!(!cases.is_empty(), "no validate case has mode {mode:?}");
     }
     println!(
         "{:<12} {:<9} {:<18} {:>9} {:>9} {:>8} {:>7}",
@@ -327,50 +439,256 @@ fn validate(quick: bool) -> anyhow::Result<()> {
     );
     let mut worst: f64 = 0.0;
     let mut failures = Vec::new();
-    for (name, seed, paper_scale) in &cases {
-        let case = well_exposed_case(*seed, *paper_scale)?;
-        let spec = &case.spec;
-        for as_user in [false, true] {
-            let mode = if as_user { "auto" } else { "mask" };
-            let dir = work.join(format!("{}-{mode}", name.replace(' ', "-")));
-            let files = write_synth_case(&case, &dir.join("input"), as_user)?;
-            let job = EstimateJob {
-                scene: files.scene,
-                photo: files.photo,
-                mask: (!as_user).then_some(files.mask),
-                out_dir: dir.join("output"),
-                search: SearchConfig::default_with_seed(spec.seed),
-                precompute: PrecomputeConfig::default(),
-                max_size: DEFAULT_MAX_SIZE,
-            };
-            let t = Instant::now();
-            let report =
-                run_estimate(&job, &mut |_| {}).with_context(|| format!("case {name} ({mode})"))?;
-            let seconds = t.elapsed().as_secs_f64();
-            for (param, truth, estimate, error) in compare(&spec.truth, &report.params) {
-                println!(
-                    "{name:<12} {mode:<9} {param:<18} {truth:>9.4} {estimate:>9.4} {:>7.3}% {seconds:>6.1}s",
-                    100.0 * error
-                );
-                worst = worst.max(error);
-                if error > 0.02 {
-                    failures.push(format!("{name} ({mode}) {param}: {:.3}%", 100.0 * error));
-                }
-            }
-            let t = &report.timings;
+    let mut rendered: Option<((u64, bool), cloudfit_estimate::SynthCase)> = None;
+    for case in &cases {
+        let ValidateCase { name, mode, .. } = case;
+        // Consecutive modes of one seed share the rendered case.
+        let key = (case.seed, case.paper_scale);
+        let synth = match rendered.take() {
+            Some((done, synth)) if done == key => synth,
+            _ => well_exposed_case(case.seed, case.paper_scale)?,
+        };
+        let (_, synth) = &*rendered.insert((key, synth));
+        let spec = &synth.spec;
+        let dir = work.join(format!("{}-{mode}", name.replace(' ', "-")));
+        let files = write_validate_input(case, synth, &dir.join("input"))?;
+        let default_search = SearchConfig::default_with_seed(spec.seed);
+        let job = EstimateJob {
+            scene: files.scene,
+            photo: files.photo,
+            mask: (*mode != "auto").then_some(files.mask),
+            out_dir: dir.join("output"),
+            search: SearchConfig {
+                comparison: comparison.unwrap_or(default_search.comparison),
+                ..default_search
+            },
+            precompute: PrecomputeConfig::default(),
+            max_size: DEFAULT_MAX_SIZE,
+        };
+        let t = Instant::now();
+        let report =
+            run_estimate(&job, &mut |_| {}).with_context(|| format!("case {name} ({mode})"))?;
+        let seconds = t.elapsed().as_secs_f64();
+        for (param, truth, estimate, error) in compare(&spec.truth, &report.params) {
             println!(
-                "{name:<12} {mode:<9} similarity {:.5}; sun depth {:.2}s, view samples {:.2}s, ga {:.2}s, refine {:.2}s, final render {:.2}s",
-                report.similarity, t.sun_depth, t.view_samples, t.ga, t.refine, t.final_render
+                "{name:<12} {mode:<9} {param:<18} {truth:>9.4} {estimate:>9.4} {:>7.3}% {seconds:>6.1}s",
+                100.0 * error
             );
+            worst = worst.max(error);
+            if error > case.bound {
+                failures.push(format!(
+                    "{name} ({mode}) {param}: {:.3}% (bound {} %)",
+                    100.0 * error,
+                    100.0 * case.bound
+                ));
+            }
         }
+        let t = &report.timings;
+        println!(
+            "{name:<12} {mode:<9} similarity {:.5}; sun depth {:.2}s, view samples {:.2}s, ga {:.2}s, refine {:.2}s, final render {:.2}s",
+            report.similarity, t.sun_depth, t.view_samples, t.ga, t.refine, t.final_render
+        );
     }
     println!("worst relative error {:.3}%", 100.0 * worst);
     if !failures.is_empty() {
         bail!(
-            "{} parameters over 2 %:\n{}",
+            "{} parameters over their bound:\n{}",
             failures.len(),
             failures.join("\n")
         );
     }
+    Ok(())
+}
+
+/// Diagnostic of the noisy JPEG photo of case `seed` (`cargo xtask noise-probe --seed N [--at
+/// EXTINCTION,ALBEDO,AMBIENT]`): how far its codes lie from the exact photo's (cloud and sky,
+/// the cloud's interior and rim, and averaged over k x k blocks), with and without the sensor
+/// noise, and the refinement's histogram distance at the truth (and at `at`) against the
+/// exact, the noisy, the noisy JPEG and the noise-free JPEG photo under each
+/// [`cloudfit_estimate::transport::PhotoBlur`].
+fn noise_probe(seed: u64, at: Option<Vec<f64>>) -> anyhow::Result<()> {
+    use cloudfit_estimate::Stage;
+    use cloudfit_histogram::ChannelHistogram;
+    use cloudfit_integrator::{Evaluator, EvaluatorConfig};
+    let case = well_exposed_case(seed, false)?;
+    let spec = &case.spec;
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/noise-probe");
+    let files = case.write_noisy_jpeg(&dir, false, noise_seed(seed))?;
+    let photo = cloudfit_scene::load_photo(&files.photo)?;
+    let noisy = case.noisy_codes(SynthCase::SENSOR_NOISE_CODES, noise_seed(seed));
+    for (label, want_cloud) in [("cloud", true), ("sky", false)] {
+        // Per channel: count, sum and sum of squares of (jpeg - exact), sums of squares of
+        // (noisy - exact) and (jpeg - noisy).
+        let mut sums = [[0.0f64; 5]; 3];
+        for (((exact, jpeg), noisy), &cloud) in case
+            .photo
+            .iter()
+            .zip(&photo.codes)
+            .zip(&noisy)
+            .zip(&case.mask)
+        {
+            if cloud != want_cloud {
+                continue;
+            }
+            for (c, sum) in sums.iter_mut().enumerate() {
+                let (exact, jpeg, noisy) =
+                    (f64::from(exact[c]), f64::from(jpeg[c]), f64::from(noisy[c]));
+                sum[0] += 1.0;
+                sum[1] += jpeg - exact;
+                sum[2] += (jpeg - exact).powi(2);
+                sum[3] += (noisy - exact).powi(2);
+                sum[4] += (jpeg - noisy).powi(2);
+            }
+        }
+        for (c, [n, d, d2, noise2, jn2]) in sums.into_iter().enumerate() {
+            println!(
+                "{label:<6} channel {c}: n {n}, jpeg-exact mean {:+.3} rms {:.3}; noise rms {:.3}; jpeg-noisy rms {:.3}",
+                d / n,
+                (d2 / n).sqrt(),
+                (noise2 / n).sqrt(),
+                (jn2 / n).sqrt()
+            );
+        }
+    }
+    let (w, h) = (spec.width, spec.height);
+    let clean_jpeg_path = dir.join("clean.jpg");
+    cloudfit_scene::write_bytes(
+        &clean_jpeg_path,
+        &case.noisy_jpeg(0.0, SynthCase::JPEG_QUALITY, 0)?,
+    )?;
+    let clean_jpeg = cloudfit_scene::load_photo(&clean_jpeg_path)?;
+    // Interior: every pixel within 2 (a 5 x 5 square) is cloud.
+    let interior: Vec<bool> = (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as isize, (i / w) as isize);
+            (-2..=2).all(|dy| {
+                (-2..=2).all(|dx| {
+                    let (xx, yy) = (x + dx, y + dy);
+                    xx >= 0
+                        && yy >= 0
+                        && (xx as usize) < w
+                        && (yy as usize) < h
+                        && case.mask[yy as usize * w + xx as usize]
+                })
+            })
+        })
+        .collect();
+    for (label, codes) in [("jpeg", &photo.codes), ("clean jpeg", &clean_jpeg.codes)] {
+        for (region, keep) in [("interior", true), ("rim", false)] {
+            let rms: Vec<f64> = (0..3)
+                .map(|c| {
+                    let (mut n, mut s2) = (0.0, 0.0);
+                    for i in 0..w * h {
+                        if case.mask[i] && interior[i] == keep {
+                            let d = f64::from(codes[i][c]) - f64::from(case.photo[i][c]);
+                            n += 1.0;
+                            s2 += d * d;
+                        }
+                    }
+                    (s2 / n).sqrt()
+                })
+                .collect();
+            let count = (0..w * h)
+                .filter(|&i| case.mask[i] && interior[i] == keep)
+                .count();
+            println!("{label:<10} {region:<8} ({count} pixels): rms error {rms:.3?}");
+        }
+    }
+    for k in [1usize, 2, 3, 4, 8] {
+        for (label, codes) in [("jpeg", &photo.codes), ("clean jpeg", &clean_jpeg.codes)] {
+            let mut n = 0.0;
+            let mut s2 = [0.0f64; 3];
+            for by in 0..h / k {
+                for bx in 0..w / k {
+                    let idx: Vec<usize> = (0..k * k)
+                        .map(|j| (by * k + j / k) * w + bx * k + j % k)
+                        .collect();
+                    if !idx.iter().any(|&i| case.mask[i]) {
+                        continue;
+                    }
+                    n += 1.0;
+                    for c in 0..3 {
+                        let d: f64 = idx
+                            .iter()
+                            .map(|&i| f64::from(codes[i][c]) - f64::from(case.photo[i][c]))
+                            .sum::<f64>()
+                            / (k * k) as f64;
+                        s2[c] += d * d;
+                    }
+                }
+            }
+            println!(
+                "blocks {k}x{k} {label:<10} ({n} blocks meeting the mask): rms error {:.3?}",
+                s2.map(|v| (v / n).sqrt())
+            );
+        }
+    }
+    let config = PrecomputeConfig::default();
+    let sky = case.scene.sky.to_sky().context("sky")?;
+    let stage = Stage::new(&case.scene, spec.width, spec.height, sky, &config)?;
+    let sun = stage.sun_depth(spec.sun_direction, &config.sun)?;
+    let samples = stage.view_samples(&sun, &config.view)?;
+    let sky_image = stage.sky_image();
+    let histograms = |codes: &[[u8; 3]]| -> anyhow::Result<[ChannelHistogram; 3]> {
+        let channel = |c: usize| {
+            ChannelHistogram::from_codes(
+                codes
+                    .iter()
+                    .zip(&case.mask)
+                    .filter(|(_, m)| **m)
+                    .map(|(p, _)| p[c]),
+                256,
+            )
+        };
+        Ok([channel(0)?, channel(1)?, channel(2)?])
+    };
+    let sky_per: [Vec<f32>; 3] = [0, 1, 2].map(|c| {
+        samples
+            .cloud_pixels()
+            .iter()
+            .map(|&p| sky_image[p as usize][c])
+            .collect()
+    });
+    let evaluator = Evaluator::new(&samples, EvaluatorConfig::default());
+    let t = spec.truth;
+    let mut points = vec![("truth", vec![t.extinction, t.albedo, t.ambient])];
+    if let Some(p) = at {
+        points.push(("at", p));
+    }
+    use cloudfit_estimate::transport::{FITTED_PHOTO_BLUR, PhotoBlur};
+    for (target_label, codes) in [
+        ("exact", &case.photo),
+        ("noisy", &noisy),
+        ("jpeg", &photo.codes),
+        ("cjpeg", &clean_jpeg.codes),
+    ] {
+        let target = histograms(codes)?;
+        for blur in [
+            PhotoBlur::None,
+            PhotoBlur::Fixed([SynthCase::SENSOR_NOISE_CODES; 3]),
+            FITTED_PHOTO_BLUR,
+        ] {
+            let mut transport = cloudfit_estimate::transport::TransportObjective::new(
+                &target,
+                sky_per.clone(),
+                stage.sun_color,
+                stage.air_distance,
+                2.0,
+            );
+            transport.blur = blur;
+            for (label, p) in &points {
+                let terms = evaluator.terms(p[0]);
+                let (d, air) = transport.evaluate(&terms, p[1], p[2]);
+                let sigma: Vec<f64> = (0..3)
+                    .map(|c| transport.channel_blur(&terms, p[1], p[2], c, air[c]))
+                    .collect();
+                println!(
+                    "target {target_label:<6} {blur:<28} {label:<6} {p:.4?}: distance {d:.4} air {air:.4?} sigma {sigma:.3?}",
+                    blur = format!("{blur:?}")
+                );
+            }
+        }
+    }
+    println!("truth air {:.4?}", t.air_extinction);
     Ok(())
 }

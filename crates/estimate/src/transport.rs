@@ -16,6 +16,29 @@
 //! would, which favours parameters that squeeze the values toward code centres). The earth
 //! mover's distance then grows with how far the colours are off. No pixel correspondence is
 //! needed: like eq. 5 it compares distributions only.
+//!
+//! A photo from a camera is not the noise-free render it is compared with: sensor noise moves
+//! each pixel's code at random, so the photo's histogram is the true one blurred, and a
+//! noise-free render matches a blurred histogram best with parameters that widen its own (more
+//! contrast, less haze). [`PhotoBlur`] blurs the render's histogram by a Gaussian before
+//! comparing; with [`PhotoBlur::Fitted`] its width per channel is the photo's noise level,
+//! estimated from the histograms as the width that matches best, alongside the air extinction.
+//! A noise-free photo fits a width of 0, so its distance at the truth stays 0. Measured with
+//! `cargo xtask validate --only jpeg --compare histograms` on seeds 1, 4 and 7 (256 x 192, about
+//! 4k cloud pixels), the worst parameter error per case:
+//!
+//! - Gaussian noise of 2 codes alone (the noisy photo as a PNG): 19.7, 17.1 and 6.2 % without
+//!   the blur, 12.3, 2.4 and 3.7 % with the fitted blur. Seed 1's extinction, albedo and ambient
+//!   lie in a valley where changes of 7 to 12 % move its histograms by 0.05 codes, less than the
+//!   noise moves them.
+//! - The noisy photo as a JPEG of quality 85: 27, 39 and 3.6 % without the blur, 37, 35 and 23 %
+//!   with it (and the refinement 3 times slower), so the blur is off by default. JPEG is not a
+//!   blur: quantising the chroma removes the colour detail of the cloud and bleeds the sky's
+//!   colour into it (1.5 to 3.3 codes rms per channel, most in red and blue), a change of
+//!   shape that needs the compression's 8 x 8 blocks, and so the pixels' places, to be undone.
+//!   A photo of the volume's own cloud is therefore compared pixel by pixel
+//!   ([`crate::Comparison`]), a JPEG by 4 x 4 block means, which keep 0.6 to 0.9 codes rms of
+//!   the compression (worst errors 3.0, 3.8 and 1.4 % on the same cases).
 
 use std::sync::LazyLock;
 
@@ -32,7 +55,8 @@ static ENCODE_TABLE: LazyLock<Vec<f32>> = LazyLock::new(|| {
         .collect()
 });
 
-fn encode_exact(linear: f64) -> f64 {
+/// The sRGB transfer function of `linear` clamped to [0, 1], in [0, 1], exact.
+pub(crate) fn encode_exact(linear: f64) -> f64 {
     let c = linear.clamp(0.0, 1.0);
     if c < 0.0031308 {
         12.92 * c
@@ -52,6 +76,105 @@ pub fn encode_continuous(linear: f32) -> f32 {
     table[i] + (table[i + 1] - table[i]) * f
 }
 
+/// How the render's histogram is blurred before it is compared with the photo's, to account for
+/// the photo's noise (sensor noise, compression) that a render does not have.
+///
+/// The blur is a Gaussian of standard deviation `sigma` code values, applied to the render's
+/// rounded codes as a discrete kernel: a code `b` spreads over `b + d` with weight
+/// `Phi((d + 1/2) / sigma) - Phi((d - 1/2) / sigma)`, what rounding `b + n` gives for Gaussian
+/// `n`; what falls below 0 or above 255 stays at 0 or 255, as a clipped sensor value would, and
+/// what the render itself clips to 0 or 255 stays there (it lies past the end by an unknown
+/// amount). A `sigma` of 0 leaves the histogram as it is.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub enum PhotoBlur {
+    /// No blur: the photo is taken to be noise-free (a lossless image of a render).
+    None,
+    /// A known noise level: `sigma` per channel, in code values (clamped to
+    /// [0, [`MAX_BLUR_SIGMA`]]).
+    Fixed([f64; 3]),
+    /// The noise level estimated from the photo: per channel, the `sigma` in `[0, max]` (code
+    /// values, at most [`MAX_BLUR_SIGMA`]) that minimises the distance, searched with the air
+    /// extinction (golden-section search to 0.01 codes, and `sigma = 0` itself).
+    Fitted {
+        /// Largest noise level searched, in code values.
+        max: f64,
+    },
+}
+
+/// Largest blur standard deviation [`PhotoBlur`] applies, in code values.
+pub const MAX_BLUR_SIGMA: f64 = 8.0;
+
+/// A fitted blur up to 6 code values (three times the noise of a typical camera photo).
+pub const FITTED_PHOTO_BLUR: PhotoBlur = PhotoBlur::Fitted { max: 6.0 };
+
+/// Half-width, in codes, of the blur kernel: the Gaussian's mass beyond `5 sigma` (3e-7) is
+/// dropped, and `5 * MAX_BLUR_SIGMA + 1` offsets either side suffice.
+const BLUR_RADIUS: usize = 41;
+
+/// The standard normal distribution function, by the complementary error function of Numerical
+/// Recipes' Chebyshev fit (`erfc`, relative error below 1.2e-7 everywhere).
+fn normal_cdf(x: f64) -> f64 {
+    let z = x.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let poly = -z * z - 1.265_512_23
+        + t * (1.000_023_68
+            + t * (0.374_091_96
+                + t * (0.096_784_18
+                    + t * (-0.186_288_06
+                        + t * (0.278_868_07
+                            + t * (-1.135_203_98
+                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
+    let erfc = t * poly.exp();
+    if x >= 0.0 {
+        1.0 - 0.5 * erfc
+    } else {
+        0.5 * erfc
+    }
+}
+
+/// The earth mover's distance between `target` (a normalised cumulative histogram at codes
+/// 0..=254) and the histogram `cdf` (cumulative, normalised, at codes 0..=254) blurred by a
+/// Gaussian of `sigma` code values as [`PhotoBlur`] describes.
+fn blurred_distance(cdf: &[f64; 255], target: &[f64], sigma: f64) -> f64 {
+    let sigma = sigma.clamp(0.0, MAX_BLUR_SIGMA);
+    let radius = ((5.0 * sigma).ceil() as usize + 1).min(BLUR_RADIUS);
+    if sigma < 1e-3 || radius == 0 {
+        return cdf.iter().zip(target).map(|(a, b)| (a - b).abs()).sum();
+    }
+    // weight[radius + d]: the probability that the noise rounds to offset d.
+    let mut weight = [0.0f64; 2 * BLUR_RADIUS + 1];
+    let mut below = normal_cdf((-(radius as f64) - 0.5) / sigma);
+    for (i, w) in weight[..=2 * radius].iter_mut().enumerate() {
+        let upper = normal_cdf((i as f64 - radius as f64 + 0.5) / sigma);
+        *w = upper - below;
+        below = upper;
+    }
+    // The mass beyond the kernel's ends, split evenly between them (3e-7 at most).
+    let lost = 0.5 * (1.0 - weight[..=2 * radius].iter().sum::<f64>());
+    weight[0] += lost;
+    weight[2 * radius] += lost;
+    // What lies at code 0 or 255 was clipped (by an unknown amount, most often more than the
+    // noise) and stays there; the codes between spread: P(code <= k) = P(0) + sum_d weight(d)
+    // P(0 < b <= k - d).
+    let clipped_low = cdf[0];
+    let between = |j: isize| -> f64 {
+        if j < 1 {
+            0.0
+        } else {
+            cdf[(j as usize).min(254)] - clipped_low
+        }
+    };
+    let mut distance = 0.0;
+    for (k, &t) in target.iter().enumerate().take(255) {
+        let mut blurred = clipped_low;
+        for (i, &w) in weight[..=2 * radius].iter().enumerate() {
+            blurred += w * between(k as isize + radius as isize - i as isize);
+        }
+        distance += (blurred - t).abs();
+    }
+    distance
+}
+
 /// The photo's quantiles and the sky behind each compared render pixel, per channel.
 #[derive(Clone, Debug)]
 pub struct TransportObjective {
@@ -67,6 +190,9 @@ pub struct TransportObjective {
     /// Let each channel's sky level float by [`SKY_LEVEL_RANGE`] (for a sky read from an 8-bit
     /// photo, known only to within half a code).
     pub fit_sky_level: bool,
+    /// How the render's histogram is blurred for the photo's noise ([`PhotoBlur::None`] unless
+    /// set; see the module's notes for what [`FITTED_PHOTO_BLUR`] does and does not fix).
+    pub blur: PhotoBlur,
 }
 
 /// How far, relatively, [`TransportObjective::fit_sky_level`] lets the sky's level move.
@@ -131,6 +257,7 @@ impl TransportObjective {
             air_max,
             hard: true,
             fit_sky_level: false,
+            blur: PhotoBlur::None,
         }
     }
 
@@ -170,6 +297,54 @@ impl TransportObjective {
         sky_scale: f64,
         scratch: &mut Vec<f32>,
     ) -> f64 {
+        let cdf = self.render_cdf(
+            terms,
+            albedo,
+            ambient,
+            channel,
+            air_extinction,
+            sky_scale,
+            scratch,
+        );
+        self.blurred_channel_distance(&cdf, channel).0
+    }
+
+    /// The distance of one channel's cumulative render histogram `cdf` from the photo's under
+    /// [`TransportObjective::blur`], and the blur's width (in code values) that gives it.
+    fn blurred_channel_distance(&self, cdf: &[f64; 255], channel: usize) -> (f64, f64) {
+        let target = &self.target_cdf[channel];
+        match self.blur {
+            PhotoBlur::None => (blurred_distance(cdf, target, 0.0), 0.0),
+            PhotoBlur::Fixed(sigma) => {
+                let sigma = sigma[channel].clamp(0.0, MAX_BLUR_SIGMA);
+                (blurred_distance(cdf, target, sigma), sigma)
+            }
+            PhotoBlur::Fitted { max } => {
+                let max = max.clamp(0.0, MAX_BLUR_SIGMA);
+                let sharp = blurred_distance(cdf, target, 0.0);
+                let (sigma, blurred) =
+                    golden(0.0, max, 1e-2, |sigma| blurred_distance(cdf, target, sigma));
+                if blurred < sharp {
+                    (blurred, sigma)
+                } else {
+                    (sharp, 0.0)
+                }
+            }
+        }
+    }
+
+    /// The render's normalised cumulative histogram of one channel at codes 0..=254.
+    #[allow(clippy::too_many_arguments)]
+    fn render_cdf(
+        &self,
+        terms: &CloudTerms,
+        albedo: f64,
+        ambient: f64,
+        channel: usize,
+        air_extinction: f64,
+        sky_scale: f64,
+        scratch: &mut Vec<f32>,
+    ) -> [f64; 255] {
         let sky_scale = sky_scale as f32;
         let sky = &self.sky[channel];
         let sun = self.sun_color[channel] as f32;
@@ -193,14 +368,36 @@ impl TransportObjective {
         // Mass past 255 stays at 255 (the clip).
         scratch[255] += scratch[256];
         let n = sky.len().max(1) as f64;
-        let target = &self.target_cdf[channel];
+        let mut cdf = [0.0f64; 255];
         let mut cumulative = 0.0f64;
-        let mut distance = 0.0f64;
-        for level in 0..255 {
-            cumulative += f64::from(scratch[level]);
-            distance += (cumulative / n - target[level]).abs();
+        for (c, &count) in cdf.iter_mut().zip(scratch.iter()) {
+            cumulative += f64::from(count);
+            *c = cumulative / n;
         }
-        distance
+        cdf
+    }
+
+    /// The blur width (code values) that one channel's distance uses at the given parameters:
+    /// the photo's noise level as [`PhotoBlur::Fitted`] estimates it, the fixed one, or 0.
+    pub fn channel_blur(
+        &self,
+        terms: &CloudTerms,
+        albedo: f64,
+        ambient: f64,
+        channel: usize,
+        air_extinction: f64,
+    ) -> f64 {
+        let mut scratch = Vec::with_capacity(257);
+        let cdf = self.render_cdf(
+            terms,
+            albedo,
+            ambient,
+            channel,
+            air_extinction,
+            1.0,
+            &mut scratch,
+        );
+        self.blurred_channel_distance(&cdf, channel).1
     }
 
     /// The air extinction minimising one channel's distance: a scan in steps of 0.1 over
@@ -269,5 +466,134 @@ impl TransportObjective {
             total += d;
         }
         (total, airs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn normal_cdf_matches_tabulated_values() {
+        for (x, phi) in [
+            (0.0, 0.5),
+            (1.0, 0.841_344_746_068_543),
+            (-1.959_963_984_540_054, 0.025),
+            (3.0, 0.998_650_101_968_37),
+            (-4.5, 3.397_673_124_730_06e-6),
+        ] {
+            assert!(
+                (normal_cdf(x) - phi).abs() < 2e-7,
+                "Phi({x}) = {}",
+                normal_cdf(x)
+            );
+        }
+    }
+
+    /// Cloud terms whose seen radiance (albedo 1, no ambient, black sky, no air) is `linear`.
+    fn terms_for(linear: &[f32]) -> CloudTerms {
+        CloudTerms {
+            extinction: 1.0,
+            sun: linear.to_vec(),
+            ambient: vec![0.0; linear.len()],
+            transmittance: vec![0.0; linear.len()],
+        }
+    }
+
+    /// 40k pixels at codes 80, 100, 120 and 140 (within 0.2), and the same pixels with Gaussian
+    /// noise of `sigma` codes added before rounding.
+    fn spread(sigma: f64) -> (Vec<f32>, [ChannelHistogram; 3]) {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let decode = |code: f64| -> f64 {
+            let v = code / 255.0;
+            if v <= 0.04045 {
+                v / 12.92
+            } else {
+                ((v + 0.055) / 1.055).powf(2.4)
+            }
+        };
+        let codes: Vec<f64> = (0..40_000)
+            .map(|i| 80.0 + 20.0 * (i % 4) as f64 + 0.4 * (rng.random::<f64>() - 0.5))
+            .collect();
+        let linear = codes.iter().map(|&c| decode(c) as f32).collect();
+        let noisy: Vec<u8> = codes
+            .iter()
+            .map(|&c| {
+                let u = 1.0 - rng.random::<f64>();
+                let z =
+                    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * rng.random::<f64>()).cos();
+                (c + sigma * z + 0.5).floor().clamp(0.0, 255.0) as u8
+            })
+            .collect();
+        let histogram = ChannelHistogram::from_codes(noisy.iter().copied(), 256).unwrap();
+        (linear, [histogram.clone(), histogram.clone(), histogram])
+    }
+
+    fn objective(target: &[ChannelHistogram; 3], n: usize, blur: PhotoBlur) -> TransportObjective {
+        let mut objective = TransportObjective::new(
+            target,
+            [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
+            [1.0; 3],
+            1.0,
+            2.0,
+        );
+        objective.blur = blur;
+        objective
+    }
+
+    #[test]
+    fn a_fitted_blur_keeps_a_noise_free_match_exact() {
+        let (linear, target) = spread(0.0);
+        let terms = terms_for(&linear);
+        let objective = objective(&target, linear.len(), FITTED_PHOTO_BLUR);
+        let mut scratch = Vec::new();
+        let distance = objective.channel_distance(&terms, 1.0, 0.0, 0, 0.0, &mut scratch);
+        // The target rounds `c + 0.5` in f64, the render its f32 radiance: a few pixels lying
+        // within 1e-5 codes of a half may round the other way.
+        assert!(distance < 1e-3, "distance {distance}");
+        assert_eq!(objective.channel_blur(&terms, 1.0, 0.0, 0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn a_fitted_blur_finds_the_photo_noise() {
+        let (linear, target) = spread(2.0);
+        let terms = terms_for(&linear);
+        let mut scratch = Vec::new();
+        let sharp = objective(&target, linear.len(), PhotoBlur::None).channel_distance(
+            &terms,
+            1.0,
+            0.0,
+            0,
+            0.0,
+            &mut scratch,
+        );
+        let fitted = objective(&target, linear.len(), FITTED_PHOTO_BLUR);
+        let blurred = fitted.channel_distance(&terms, 1.0, 0.0, 0, 0.0, &mut scratch);
+        let sigma = fitted.channel_blur(&terms, 1.0, 0.0, 0, 0.0);
+        assert!((sigma - 2.0).abs() < 0.1, "sigma {sigma}");
+        assert!(blurred < 0.1 * sharp, "blurred {blurred}, sharp {sharp}");
+        let fixed = objective(&target, linear.len(), PhotoBlur::Fixed([sigma; 3]))
+            .channel_distance(&terms, 1.0, 0.0, 0, 0.0, &mut scratch);
+        assert!((fixed - blurred).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_blur_keeps_the_mass_at_the_clip() {
+        // Every pixel at code 255 (or 0) stays there however wide the blur.
+        let mut cdf = [0.0; 255];
+        let mut target = vec![0.0; 256];
+        assert!(blurred_distance(&cdf, &target, 3.0) < 1e-12);
+        cdf = [1.0; 255];
+        target = vec![1.0; 256];
+        assert!(blurred_distance(&cdf, &target, 3.0) < 1e-12);
+        // One code blurred is the discrete Gaussian around it; what the render clips stays.
+        let mut one = [0.0; 255];
+        one[100..].fill(1.0);
+        let expected: Vec<f64> = (0..255)
+            .map(|k| normal_cdf((k as f64 - 100.0 + 0.5) / 2.0))
+            .collect();
+        assert!(blurred_distance(&one, &expected, 2.0) < 1e-5);
     }
 }
