@@ -6,7 +6,8 @@
 //! - `validate [--quick] [--only MODE]`: estimate seeded synthetic cases back, print a table of
 //!   truth, estimate and relative error, and fail when any parameter is off by more than its
 //!   case's bound: 2 % for the exact photos (modes `mask` and `auto`), 5 % for the noisy JPEG
-//!   photos (mode `jpeg`). `--only MODE` runs the cases of one mode; `--compare auto|pixels|
+//!   photos (mode `jpeg`), 2 % and 2 degrees of sun direction for the cases whose scene hides
+//!   the sun (mode `nosun`). `--only MODE` runs the cases of one mode; `--compare auto|pixels|
 //!   histograms` sets how each estimate compares the render with the photo (default auto).
 
 use std::path::{Path, PathBuf};
@@ -98,7 +99,7 @@ fn main() -> anyhow::Result<()> {
             );
             eprintln!("       cargo xtask probe --seed N [--paper-scale] [--emd]");
             eprintln!(
-                "       cargo xtask validate [--quick] [--only mask|auto|jpeg] [--compare auto|pixels|histograms]"
+                "       cargo xtask validate [--quick] [--only mask|auto|jpeg|nosun] [--compare auto|pixels|histograms]"
             );
             eprintln!("       cargo xtask bench [--quick]");
             bail!("unknown task")
@@ -347,7 +348,8 @@ struct ValidateCase {
     /// The case's name in the table (`seed 3`, `paper scale`).
     name: String,
     /// The table's mode label: `mask` (exact photo, mask given), `auto` (exact photo, mask and
-    /// sky found automatically), `jpeg` (noisy JPEG photo, mask given).
+    /// sky found automatically), `jpeg` (noisy JPEG photo, mask given), `nosun` (exact photo,
+    /// mask given, the sun's direction left out of the scene).
     mode: &'static str,
     seed: u64,
     paper_scale: bool,
@@ -397,6 +399,34 @@ fn noisy_jpeg_cases() -> Vec<ValidateCase> {
         .collect()
 }
 
+/// Largest angle, in degrees, between the estimated and the true sun direction on the
+/// hidden-sun cases.
+const HIDDEN_SUN_BOUND_DEG: f64 = 2.0;
+
+/// The hidden-sun cases: seeds 2, 5 and 8 and the paper-scale case with the scene's sun
+/// direction left out (estimated with the other parameters), the mask given, within 2 % and 2
+/// degrees (`quick`: seed 2).
+fn hidden_sun_cases(quick: bool) -> Vec<ValidateCase> {
+    let mut cases: Vec<(String, u64, bool)> = [2, 5, 8]
+        .into_iter()
+        .map(|seed| (format!("seed {seed}"), seed, false))
+        .collect();
+    cases.push(("paper scale".into(), 11, true));
+    if quick {
+        cases.truncate(1);
+    }
+    cases
+        .into_iter()
+        .map(|(name, seed, paper_scale)| ValidateCase {
+            name,
+            mode: "nosun",
+            seed,
+            paper_scale,
+            bound: 0.02,
+        })
+        .collect()
+}
+
 /// The seed of case `seed`'s sensor noise (its own stream, apart from the case's draws).
 fn noise_seed(seed: u64) -> u64 {
     0x0015_E5E0 ^ seed
@@ -411,6 +441,11 @@ fn write_validate_input(
     Ok(match case.mode {
         "jpeg" => synth.write_noisy_jpeg(dir, false, noise_seed(case.seed))?,
         "auto" => write_synth_case(synth, dir, true)?,
+        "nosun" => {
+            let mut hidden = synth.clone();
+            hidden.scene.sun.direction = None;
+            write_synth_case(&hidden, dir, false)?
+        }
         _ => write_synth_case(synth, dir, false)?,
     })
 }
@@ -425,10 +460,14 @@ fn validate(quick: bool, only: Option<&str>, comparison: Option<Comparison>) -> 
     if !quick {
         cases.extend(noisy_jpeg_cases());
     }
+    cases.extend(hidden_sun_cases(quick));
     if let Some(mode) = only {
         if mode == "jpeg" {
             // The noisy JPEG cases, even with --quick.
             cases = noisy_jpeg_cases();
+        }
+        if mode == "nosun" {
+            cases = hidden_sun_cases(quick);
         }
         cases.retain(|c| c.mode == mode);
         anyhow::ensure!(!cases.is_empty(), "no validate case has mode {mode:?}");
@@ -483,10 +522,38 @@ fn validate(quick: bool, only: Option<&str>, comparison: Option<Comparison>) -> 
                 ));
             }
         }
+        if *mode == "nosun" {
+            let Some(sun) = &report.sun else {
+                bail!("case {name} ({mode}): the sun's direction was not estimated");
+            };
+            let found = glam::DVec3::from_array(sun.direction);
+            let angle = found
+                .angle_between(spec.sun_direction.normalize())
+                .to_degrees();
+            let (truth_az, truth_el) = cloudfit_estimate::angles_of(spec.sun_direction);
+            println!(
+                "{name:<12} {mode:<9} {:<18} {:>9} {:>9} {angle:>6.3}deg {seconds:>6.1}s",
+                "sun direction",
+                format!("{truth_az:.1}/{truth_el:.1}"),
+                format!("{:.1}/{:.1}", sun.azimuth_deg, sun.elevation_deg),
+            );
+            if angle > HIDDEN_SUN_BOUND_DEG {
+                failures.push(format!(
+                    "{name} ({mode}) sun direction: {angle:.3} degrees (bound {HIDDEN_SUN_BOUND_DEG})"
+                ));
+            }
+        }
         let t = &report.timings;
         println!(
-            "{name:<12} {mode:<9} similarity {:.5}; sun depth {:.2}s, view samples {:.2}s, ga {:.2}s, refine {:.2}s, final render {:.2}s",
-            report.similarity, t.sun_depth, t.view_samples, t.ga, t.refine, t.final_render
+            "{name:<12} {mode:<9} similarity {:.5} ({}); sun search {:.2}s, sun depth {:.2}s, view samples {:.2}s, ga {:.2}s, refine {:.2}s, final render {:.2}s",
+            report.similarity,
+            report.comparison,
+            t.sun_search,
+            t.sun_depth,
+            t.view_samples,
+            t.ga,
+            t.refine,
+            t.final_render
         );
     }
     println!("worst relative error {:.3}%", 100.0 * worst);

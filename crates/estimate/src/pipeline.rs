@@ -401,7 +401,9 @@ pub fn run_estimate(
             stage.air_distance,
             &search_config,
         )?;
-        // The sun search's progress, as a similarity of its pixel residual.
+        // The sun search's progress, then the fit's, as similarities of their pixel residuals.
+        let sun_seconds = sun_estimate.as_ref().map_or(0.0, |sun| sun.seconds);
+        let fit_history = std::mem::take(&mut result.history);
         result.history = sun_estimate
             .iter()
             .flat_map(|sun| sun.history.iter())
@@ -414,6 +416,12 @@ pub fn run_estimate(
                 phase: "sun",
             })
             .collect();
+        result
+            .history
+            .extend(fit_history.into_iter().map(|entry| crate::HistoryEntry {
+                seconds: sun_seconds + entry.seconds,
+                ..entry
+            }));
         result
     } else {
         search(
@@ -447,13 +455,20 @@ pub fn run_estimate(
     )?;
     let image = full_stage.render(&sun_depth, &result.params, &RenderConfig::default())?;
     timings.final_render = t.elapsed().as_secs_f64();
+    // The pixel fit saw only its pixels: report eq. 5 of the final render against the photo,
+    // each over its own cloud pixels.
+    let (similarity, channel_similarity) = if match_pixels {
+        final_similarity(&photo.codes, &full_mask, &image)?
+    } else {
+        (result.similarity, result.channel_similarity)
+    };
 
     let t = Instant::now();
     let report = EstimateReport {
         version: env!("CARGO_PKG_VERSION"),
         params: result.params,
-        similarity: result.similarity,
-        channel_similarity: result.channel_similarity,
+        similarity,
+        channel_similarity,
         history: result.history.clone(),
         generations: result.generations,
         stop_reason: result.stop_reason.clone(),
@@ -606,11 +621,17 @@ fn write_outputs(
     let ga_mean = phase("ga", |e| e.mean);
     let refine_best = phase("refine", |e| e.best);
     let sun_best = phase("sun", |e| e.best);
+    let fit_best = phase("pixel fit", |e| e.best);
     let all_series = [
         plot::PlotSeries {
             label: "sun search: 1 / (1 + 255 RMS)",
             points: &sun_best,
             color: [200, 140, 20],
+        },
+        plot::PlotSeries {
+            label: "pixel fit: 1 / (1 + 255 RMS)",
+            points: &fit_best,
+            color: [130, 40, 160],
         },
         plot::PlotSeries {
             label: "genetic search: best (eq. 5)",
@@ -664,6 +685,24 @@ fn target_histograms(
         .map_err(|e| EstimateError::Input(format!("photo histogram: {e}")))
     };
     Ok([channel(0)?, channel(1)?, channel(2)?])
+}
+
+/// Eq. 5 between the photo over `photo_mask` and `image` over its cloud pixels, and per channel.
+fn final_similarity(
+    codes: &[[u8; 3]],
+    photo_mask: &[bool],
+    image: &Image,
+) -> Result<(f64, [f64; 3]), EstimateError> {
+    let target = target_histograms(codes, photo_mask)?;
+    let rendered: Vec<[u8; 3]> = image.pixels.iter().map(|p| p.map(srgb_code)).collect();
+    let render = target_histograms(&rendered, &image.cloud)?;
+    let mut channel = [0.0; 3];
+    for c in 0..3 {
+        channel[c] = target[c]
+            .similarity_counts(render[c].counts(), render[c].total())
+            .map_err(|e| EstimateError::Input(format!("render histogram: {e}")))?;
+    }
+    Ok((channel.iter().sum::<f64>() / 3.0, channel))
 }
 
 /// The per-channel median of the pixels where `mask` holds (of all pixels when none does).

@@ -110,7 +110,7 @@ pub enum Comparison {
     /// [`PIXEL_MATCH_OVERLAP`], intersection over union), by histograms otherwise. The sun's
     /// direction, when estimated, is always found pixel by pixel.
     Auto,
-    /// Pixel by pixel ([`crate::sun`]'s least squares): right for a photo of the volume's own
+    /// Pixel by pixel (least squares, see [`crate::estimate_sun`]): right for a photo of the volume's own
     /// cloud, such as a synthetic one, whose every pixel the render should reproduce.
     Pixels,
     /// By histograms (the paper's way): the only comparison for a photo of other clouds,
@@ -811,9 +811,12 @@ pub(crate) fn sky_scale_range(sky_from_photo: bool) -> Range {
     }
 }
 
-/// The estimate when the sun's direction was estimated: the photo is then matched pixel by
-/// pixel ([`crate::sun`]), so the parameters come from the pixel fit on the full precomputation
-/// at the estimated direction, and eq. 5 is reported at them.
+/// The estimate by the pixel fit (the photo matched pixel by pixel, as [`crate::estimate_sun`]
+/// does): the extinction by a scan and a golden-section search, albedo, ambient and each
+/// channel's air extinction (and sky scale, with [`SearchConfig::fit_sky_level`]) by least
+/// squares in closed form, over at most `config.sun.final_pixels` of the photo's unclipped cloud
+/// pixels that `samples` holds (4 x 4 block means when `config.sun.pixel_block` says so);
+/// eq. 5 is reported over those pixels.
 ///
 /// `photo` is the photo's linear radiance over the whole image, `photo_mask` its cloud pixels.
 ///
@@ -838,7 +841,7 @@ pub fn search_pixels(
         air_depth: Range::new(config.air.min * air_distance, config.air.max * air_distance),
         sky_scale: sky_scale_range(config.fit_sky_level),
     };
-    let (params, evaluations) = crate::sun::fit_pixels(
+    let (params, fit_history) = crate::sun::fit_pixels(
         samples,
         sky_per_cloud_pixel,
         photo,
@@ -878,11 +881,21 @@ pub fn search_pixels(
         params,
         similarity: channel_similarity.iter().sum::<f64>() / 3.0,
         channel_similarity,
-        history: Vec::new(),
+        history: fit_history
+            .iter()
+            .enumerate()
+            .map(|(i, &(seconds, rms))| HistoryEntry {
+                seconds,
+                generation: i,
+                best: 1.0 / (1.0 + 255.0 * rms),
+                mean: f64::NAN,
+                phase: "pixel fit",
+            })
+            .collect(),
         generations: 0,
-        stop_reason: "the sun's direction was estimated: parameters from the pixel fit".into(),
-        evaluations,
-        distinct_extinctions: evaluations,
+        stop_reason: "compared pixel by pixel: parameters from the pixel fit".into(),
+        evaluations: fit_history.len(),
+        distinct_extinctions: fit_history.len(),
         ga_seconds: 0.0,
         refine_seconds: seconds,
     })

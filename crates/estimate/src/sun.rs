@@ -554,6 +554,7 @@ fn sums_for(terms: &CloudTerms, data: &PixelData, sun_color: [f64; 3]) -> [Chann
 /// The best pixel fit over the extinction range for one set of view samples: a scan of `scan`
 /// points over the range (or over a bracket of a tenth of the range around `around`), then
 /// `steps` golden-section steps around the best point of the scan.
+#[allow(clippy::too_many_arguments)]
 fn fit_extinction(
     evaluator: &Evaluator<'_>,
     data: &PixelData,
@@ -562,18 +563,21 @@ fn fit_extinction(
     scan: usize,
     steps: usize,
     around: Option<f64>,
+    on_fit: &mut dyn FnMut(&Fit),
 ) -> Fit {
-    let at = |extinction: f64| -> Fit {
+    let mut at = |extinction: f64| -> Fit {
         let terms = evaluator.terms(extinction);
         let sums = sums_for(&terms, data, sun_color);
         let linear = fit_linear(&sums, ranges);
-        Fit {
+        let fit = Fit {
             extinction,
             albedo: linear.albedo,
             ambient: linear.ambient,
             transmittance: linear.transmittance,
             residual: linear.residual,
-        }
+        };
+        on_fit(&fit);
+        fit
     };
     let range = ranges.extinction;
     let (lo, hi) = match around {
@@ -675,7 +679,8 @@ pub(crate) fn usable_pixels(
 /// The pixel fit of every other parameter on full view samples (at a known or estimated sun):
 /// the extinction by a scan and a golden-section search, albedo, ambient and air in closed
 /// form, over at most [`SunSearchConfig::final_pixels`] of the photo's unclipped cloud pixels
-/// that the render sees too. Returns the parameters and the extinctions tried.
+/// that the render sees too. Returns the parameters and, after each extinction tried, the
+/// seconds since the fit began and the lowest RMS residual so far.
 ///
 /// # Errors
 /// [`EstimateError::Input`] when fewer than 50 pixels are usable.
@@ -689,7 +694,7 @@ pub(crate) fn fit_pixels(
     air_distance: f64,
     ranges: &FitRanges,
     config: &SunSearchConfig,
-) -> Result<(Params, usize), EstimateError> {
+) -> Result<(Params, Vec<(f64, f64)>), EstimateError> {
     let block = config.pixel_block.max(1);
     let wanted = usable_pixels(photo, photo_mask, usize::MAX, samples.width(), block);
     let mut is_wanted = vec![false; photo.len()];
@@ -732,7 +737,23 @@ pub(crate) fn fit_pixels(
     }
     let subset: Vec<u32> = kept.iter().map(|&k| subset[k as usize]).collect();
     let evaluator = Evaluator::with_subset(samples, subset, EvaluatorConfig::default());
-    let fit = fit_extinction(&evaluator, &data, sun_color, ranges, 9, 24, None);
+    let start = Instant::now();
+    let mut history: Vec<(f64, f64)> = Vec::new();
+    let groups = data.group_count();
+    let fit = fit_extinction(
+        &evaluator,
+        &data,
+        sun_color,
+        ranges,
+        9,
+        24,
+        None,
+        &mut |fit| {
+            let rms = (fit.residual.max(0.0) / (3 * groups) as f64).sqrt();
+            let best = history.last().map_or(rms, |h| h.1.min(rms));
+            history.push((start.elapsed().as_secs_f64(), best));
+        },
+    );
     let air_distance = air_distance.max(1e-300);
     Ok((
         Params {
@@ -743,7 +764,7 @@ pub(crate) fn fit_pixels(
                 .transmittance
                 .map(|t| -t.max(1e-300).ln() / air_distance),
         },
-        9 + 24 + 2,
+        history,
     ))
 }
 
@@ -820,8 +841,26 @@ pub fn estimate_sun(
         evaluated += 1;
         progress(evaluated, total_steps);
         let fit = match around {
-            None => fit_extinction(&evaluator, &data, sun_color, ranges, 6, 10, None),
-            Some(_) => fit_extinction(&evaluator, &data, sun_color, ranges, 3, 10, around),
+            None => fit_extinction(
+                &evaluator,
+                &data,
+                sun_color,
+                ranges,
+                6,
+                10,
+                None,
+                &mut |_| {},
+            ),
+            Some(_) => fit_extinction(
+                &evaluator,
+                &data,
+                sun_color,
+                ranges,
+                3,
+                10,
+                around,
+                &mut |_| {},
+            ),
         };
         let best = history
             .last()
