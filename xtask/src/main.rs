@@ -78,6 +78,10 @@ fn main() -> anyhow::Result<()> {
             validate(flag("--quick"), value("--only").as_deref(), comparison)
         }
         Some("bench") => bench(flag("--quick")),
+        Some("bench-one") => bench_one(
+            args.get(1).map(String::as_str).unwrap_or_default(),
+            flag("--quick"),
+        ),
         Some("noise-probe") => {
             let seed: u64 = value("--seed").unwrap_or_else(|| "1".into()).parse()?;
             let at = value("--at")
@@ -287,59 +291,225 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs the paper-scale case (or, with `quick`, a small one) under several configurations and
-/// prints a table of wall time per phase against the worst parameter error.
+/// The configurations `cargo xtask bench` measures, each a change to the default estimate of
+/// the bench's case (`input`: the case as written; `hidden`: its scene without the sun's
+/// direction; `padded`: its volume in a grid twice as large on each axis, empty around it).
+const BENCH_CONFIGS: [&str; 15] = [
+    "pixels (default)",
+    "pixels, fit view step 0.125",
+    "pixels, fit view step 0.5",
+    "pixels, 30k fit pixels",
+    "pixels, sun hidden",
+    "pixels, padded 2x",
+    "pixels, no empty-space skipping",
+    "histograms",
+    "histograms, view step 0.25",
+    "histograms, refine on 12k pixels",
+    "histograms, one refinement start",
+    "histograms, no early ray exit",
+    "histograms, padded 2x",
+    "histograms, no empty-space skipping",
+    "histograms, --paper",
+];
+
+/// Prepares the bench's inputs under `target/bench`, then runs every configuration in a process
+/// of its own (so that each one's peak memory is its own) and prints the table.
 fn bench(quick: bool) -> anyhow::Result<()> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let work = root.join("target").join("bench");
+    let work = bench_dir();
     let case = well_exposed_case(if quick { 2 } else { 11 }, !quick)?;
-    let files = write_synth_case(&case, &work.join("input"), false)?;
-    let base = EstimateJob {
-        scene: files.scene,
-        photo: files.photo,
-        mask: Some(files.mask),
-        out_dir: work.join("output"),
+    write_synth_case(&case, &work.join("input"), false)?;
+    let mut hidden = case.clone();
+    hidden.scene.sun.direction = None;
+    write_synth_case(&hidden, &work.join("hidden"), false)?;
+    write_padded(&case, &work.join("padded"))?;
+    println!(
+        "{:<36} {:>7} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>8} {:>9} {:>9}",
+        "configuration",
+        "total s",
+        "sun s",
+        "lat s",
+        "view s",
+        "ga s",
+        "fit s",
+        "rend s",
+        "peak MB",
+        "worst err",
+        "render err"
+    );
+    let exe = std::env::current_exe()?;
+    for name in BENCH_CONFIGS {
+        let mut command = std::process::Command::new(&exe);
+        command.arg("bench-one").arg(name);
+        if quick {
+            command.arg("--quick");
+        }
+        let output = command.output()?;
+        if !output.status.success() {
+            bail!(
+                "bench {name:?} failed: {}",
+                String::from_utf8_lossy(&output.stderr)
+            );
+        }
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        let line = stdout.lines().last().context("bench-one printed nothing")?;
+        let row: serde_json::Value = serde_json::from_str(line)?;
+        let number = |key: &str| row[key].as_f64().unwrap_or(f64::NAN);
+        println!(
+            "{name:<36} {:>7.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>8.0} {:>8.3}% {:>9.2e}",
+            number("total"),
+            number("sun_search"),
+            number("sun_depth"),
+            number("view_samples"),
+            number("ga"),
+            number("refine"),
+            number("final_render"),
+            number("peak_mb"),
+            number("worst_error_percent"),
+            number("render_rmse")
+        );
+    }
+    Ok(())
+}
+
+fn bench_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("target")
+        .join("bench")
+}
+
+/// The case with its cloud in the middle of a grid twice as large on each axis, empty around
+/// it, placed (by the scene's `origin`) where the cloud was: the same photo, the same camera.
+fn write_padded(case: &cloudfit_estimate::SynthCase, dir: &Path) -> anyhow::Result<()> {
+    let files = write_synth_case(case, dir, false)?;
+    let grid = &case.scene.volume;
+    let [nx, ny, nz] = grid.dims();
+    let offset = [nx / 2, ny / 2, nz / 2];
+    let data = grid.data();
+    let padded = cloudfit_volume::DensityGrid::from_fn([2 * nx, 2 * ny, 2 * nz], |i, j, k| {
+        let (i, j, k) = (
+            i.wrapping_sub(offset[0]),
+            j.wrapping_sub(offset[1]),
+            k.wrapping_sub(offset[2]),
+        );
+        if i < nx && j < ny && k < nz {
+            data[(i * ny + j) * nz + k]
+        } else {
+            0.0
+        }
+    })?;
+    cloudfit_volume::write_volume(&dir.join("volume.npy"), &padded)?;
+    let voxel = grid.voxel_size();
+    let origin = grid.world_bounds().min
+        - DVec3::new(
+            offset[0] as f64 * voxel.x,
+            offset[1] as f64 * voxel.y,
+            offset[2] as f64 * voxel.z,
+        );
+    let text = std::fs::read_to_string(&files.scene)?;
+    let mut scene: serde_json::Value = serde_json::from_str(&text)?;
+    scene["volume"]["origin"] = serde_json::json!([origin.x, origin.y, origin.z]);
+    cloudfit_scene::write_bytes(
+        &files.scene,
+        serde_json::to_string_pretty(&scene)?.as_bytes(),
+    )?;
+    Ok(())
+}
+
+/// One configuration of [`bench`], in its own process: prints one JSON line with the
+/// estimate's phase timings, the peak memory, the worst parameter error and the RMSE of its
+/// render against the full-quality render of the truth (the photo before rounding).
+fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
+    let work = bench_dir();
+    let case = well_exposed_case(if quick { 2 } else { 11 }, !quick)?;
+    let input = if name.contains("sun hidden") {
+        "hidden"
+    } else if name.contains("padded") {
+        "padded"
+    } else {
+        "input"
+    };
+    let dir = work.join(input);
+    let mut job = EstimateJob {
+        scene: dir.join("scene.json"),
+        photo: dir.join("photo.png"),
+        mask: Some(dir.join("mask.png")),
+        out_dir: work.join("output").join(name.replace([' ', ',', '.'], "-")),
         search: SearchConfig::default_with_seed(case.spec.seed),
         precompute: PrecomputeConfig::default(),
         max_size: DEFAULT_MAX_SIZE,
     };
-    type Tweak = fn(&mut EstimateJob);
-    let configs: [(&str, Tweak); 6] = [
-        ("default", |_| {}),
-        ("view step 0.25 voxel", |j| j.precompute.view.step = 0.25),
-        ("refine on 12k pixels", |j| j.search.refine_pixels = 12_000),
-        ("one refinement start", |j| j.search.refine_starts = 1),
-        ("no empty-space skipping", |j| {
-            j.precompute.skip_empty = false
-        }),
-        ("no early ray exit", |j| {
-            j.search.evaluator.early_exit = false
-        }),
-    ];
-    println!(
-        "{:<26} {:>8} {:>8} {:>8} {:>8} {:>8} {:>10}",
-        "configuration", "total s", "sun s", "view s", "ga s", "refine s", "worst err"
-    );
-    for (name, tweak) in configs {
-        let mut job = base.clone();
-        tweak(&mut job);
-        let report = run_estimate(&job, &mut |_| {})?;
-        let worst = compare(&case.spec.truth, &report.params)
-            .into_iter()
-            .map(|row| row.3)
-            .fold(0.0, f64::max);
-        let t = &report.timings;
-        println!(
-            "{name:<26} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>9.3}%",
-            t.total,
-            t.sun_depth,
-            t.view_samples,
-            t.ga,
-            t.refine,
-            100.0 * worst
-        );
+    if name.starts_with("histograms") {
+        job.search.comparison = Comparison::Histograms;
     }
+    match name {
+        "pixels, fit view step 0.125" => job.search.sun.fit_view_step = 0.125,
+        "pixels, fit view step 0.5" => job.search.sun.fit_view_step = 0.5,
+        "pixels, 30k fit pixels" => job.search.sun.final_pixels = 30_000,
+        "histograms, view step 0.25" => job.precompute.view.step = 0.25,
+        "histograms, refine on 12k pixels" => job.search.refine_pixels = 12_000,
+        "histograms, one refinement start" => job.search.refine_starts = 1,
+        "histograms, no early ray exit" => job.search.evaluator.early_exit = false,
+        "histograms, --paper" => job.search = SearchConfig::paper(case.spec.seed),
+        _ if name.ends_with("no empty-space skipping") => job.precompute.skip_empty = false,
+        _ => {}
+    }
+    let report = run_estimate(&job, &mut |_| {})?;
+    let worst = compare(&case.spec.truth, &report.params)
+        .into_iter()
+        .map(|row| row.3)
+        .fold(0.0, f64::max);
+    // The estimate's render against the truth's, both at full quality (render.exr is linear).
+    let truth_render = read_exr_rgb(&job.out_dir.join("render.exr"))
+        .ok()
+        .zip(Some(&case.radiance))
+        .map(|(estimate, truth)| {
+            let n = estimate.len().min(truth.len()).max(1);
+            let sum: f64 = estimate
+                .iter()
+                .zip(truth)
+                .map(|(a, b)| (0..3).map(|c| f64::from(a[c] - b[c]).powi(2)).sum::<f64>())
+                .sum();
+            (sum / (3 * n) as f64).sqrt()
+        })
+        .unwrap_or(f64::NAN);
+    let t = &report.timings;
+    println!(
+        "{}",
+        serde_json::json!({
+            "total": t.total,
+            "sun_search": t.sun_search,
+            "sun_depth": t.sun_depth,
+            "view_samples": t.view_samples,
+            "ga": t.ga,
+            "refine": t.refine,
+            "final_render": t.final_render,
+            "peak_mb": peak_memory_mb(),
+            "worst_error_percent": 100.0 * worst,
+            "render_rmse": truth_render,
+        })
+    );
     Ok(())
+}
+
+/// This process's peak resident memory in MiB (Linux's `VmHWM`), NaN elsewhere.
+fn peak_memory_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|status| {
+            status
+                .lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// The linear RGB pixels of an EXR written by cloudfit.
+fn read_exr_rgb(path: &Path) -> anyhow::Result<Vec<[f32; 3]>> {
+    let (_, _, pixels) = cloudfit_scene::read_exr(path)?;
+    Ok(pixels)
 }
 
 /// One case of `cargo xtask validate`: a synthetic case, how its photo is written and estimated,
