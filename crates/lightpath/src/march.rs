@@ -151,8 +151,8 @@ pub(crate) fn march_interval(
 /// density along a straight line (unit `direction`).
 ///
 /// Between the points where the line crosses a plane of voxel centres or a face of the grid's
-/// box, the trilinear density is a cubic polynomial of `s`; Simpson's rule is exact for cubics,
-/// so integrating each such piece with it is exact up to rounding.
+/// box, the trilinear density is a cubic polynomial of `s`; two-point Gauss-Legendre is exact
+/// for cubics, so integrating each such piece with it is exact up to rounding.
 pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, length: f64) -> f64 {
     if length <= 0.0 {
         return 0.0;
@@ -213,16 +213,17 @@ pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, l
     let breaks = &mut breaks[..n_breaks];
     breaks.sort_unstable_by(f64::total_cmp);
     let density = |s: f64| f64::from(grid.sample_grid(start + slope * s));
+    // Two-point Gauss-Legendre nodes on [-1, 1]: exact for cubics, like Simpson's rule, with
+    // one sample fewer, and both strictly inside the piece (a face's jump is seen from inside).
+    let node = 0.5 / 3f64.sqrt();
     let mut depth = 0.0;
     for pair in breaks.windows(2) {
         let (a, b) = (pair[0], pair[1]);
         if b - a <= 0.0 {
             continue;
         }
-        // Sample strictly inside the piece at its ends, so a face's jump is seen from inside.
-        let eps = (b - a) * 1e-9;
-        depth +=
-            (b - a) / 6.0 * (density(a + eps) + 4.0 * density(0.5 * (a + b)) + density(b - eps));
+        let (mid, length) = (0.5 * (a + b), b - a);
+        depth += 0.5 * length * (density(mid - node * length) + density(mid + node * length));
     }
     depth
 }
