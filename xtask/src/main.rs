@@ -416,7 +416,7 @@ fn write_padded(case: &cloudfit_estimate::SynthCase, dir: &Path) -> anyhow::Resu
     Ok(())
 }
 
-/// One configuration of [`bench`], in its own process: prints one JSON line with the
+/// One configuration of [`bench()`], in its own process: prints one JSON line with the
 /// estimate's phase timings, the peak memory, the worst parameter error and the RMSE of its
 /// render against the full-quality render of the truth (the photo before rounding).
 fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
