@@ -599,34 +599,19 @@ fn fit_extinction(
         .min_by(|&a, &b| scanned[a].residual.total_cmp(&scanned[b].residual))
         .unwrap_or(0);
     let mut best = scanned[best_idx];
-    let (mut lo, mut hi) = (
+    let (lo, hi) = (
         grid[best_idx.saturating_sub(1)],
         grid[(best_idx + 1).min(n - 1)],
     );
-    let ratio = (5f64.sqrt() - 1.0) / 2.0;
-    let mut x1 = hi - ratio * (hi - lo);
-    let mut x2 = lo + ratio * (hi - lo);
-    let (mut f1, mut f2) = (at(x1), at(x2));
-    for _ in 0..steps {
-        if f1.residual < f2.residual {
-            hi = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = hi - ratio * (hi - lo);
-            f1 = at(x1);
-        } else {
-            lo = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = lo + ratio * (hi - lo);
-            f2 = at(x2);
+    // `steps` golden-section steps shrink the bracket to this width.
+    let tolerance = (hi - lo) * (0.5 * (5f64.sqrt() - 1.0)).powi(steps as i32);
+    crate::transport::golden(lo, hi, tolerance, |extinction| {
+        let fit = at(extinction);
+        if fit.residual < best.residual {
+            best = fit;
         }
-    }
-    for candidate in [f1, f2] {
-        if candidate.residual < best.residual {
-            best = candidate;
-        }
-    }
+        fit.residual
+    });
     best
 }
 
@@ -1141,19 +1126,35 @@ mod recovery {
         .unwrap()
     }
 
-    #[test]
-    fn pixel_fit_at_the_true_sun_recovers_the_parameters() {
-        let case = small_case();
-        let spec = &case.spec;
+    fn stage_of(case: &crate::SynthCase) -> Stage {
         let sky = case.scene.sky.to_sky().unwrap();
-        let stage = Stage::new(
+        let spec = &case.spec;
+        Stage::new(
             &case.scene,
             spec.width,
             spec.height,
             sky,
             &PrecomputeConfig::default(),
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    /// The fit's ranges: the paper's.
+    fn paper_ranges() -> FitRanges {
+        FitRanges {
+            extinction: Range::new(0.0, 1.0),
+            albedo: Range::new(0.0, 1.0),
+            ambient: Range::new(0.0, 1.0),
+            air_depth: Range::new(0.0, 2.0),
+            sky_scale: Range::new(1.0, 1.0),
+        }
+    }
+
+    #[test]
+    fn pixel_fit_at_the_true_sun_recovers_the_parameters() {
+        let case = small_case();
+        let spec = &case.spec;
+        let stage = stage_of(&case);
         let pixels: Vec<u32> = (0..case.mask.len() as u32)
             .filter(|&p| case.mask[p as usize] && case.photo[p as usize].iter().all(|&c| c < 255))
             .collect();
@@ -1181,13 +1182,7 @@ mod recovery {
         let evaluator = Evaluator::new(&samples, EvaluatorConfig::default());
         let terms = evaluator.terms(spec.truth.extinction);
         let sums = sums_for(&terms, &data, stage.sun_color);
-        let ranges = FitRanges {
-            extinction: Range::new(0.0, 1.0),
-            albedo: Range::new(0.0, 1.0),
-            ambient: Range::new(0.0, 1.0),
-            air_depth: Range::new(0.0, 2.0),
-            sky_scale: Range::new(1.0, 1.0),
-        };
+        let ranges = paper_ranges();
         let fit = fit_linear(&sums, &ranges);
         let (albedo, ambient) = (fit.albedo, fit.ambient);
         let air = fit.transmittance.map(|t| -t.ln());
@@ -1203,23 +1198,9 @@ mod recovery {
     fn finds_the_sun_within_two_degrees() {
         let case = small_case();
         let spec = &case.spec;
-        let sky = case.scene.sky.to_sky().unwrap();
-        let stage = Stage::new(
-            &case.scene,
-            spec.width,
-            spec.height,
-            sky,
-            &PrecomputeConfig::default(),
-        )
-        .unwrap();
+        let stage = stage_of(&case);
         let photo: Vec<[f32; 3]> = case.photo.iter().map(|c| c.map(srgb_decode)).collect();
-        let ranges = FitRanges {
-            extinction: Range::new(0.0, 1.0),
-            albedo: Range::new(0.0, 1.0),
-            ambient: Range::new(0.0, 1.0),
-            air_depth: Range::new(0.0, 2.0),
-            sky_scale: Range::new(1.0, 1.0),
-        };
+        let ranges = paper_ranges();
         let estimate = estimate_sun(
             &stage,
             &photo,

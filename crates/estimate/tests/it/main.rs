@@ -29,6 +29,17 @@ fn small_spec(truth: Params) -> SynthSpec {
     }
 }
 
+/// Prints each parameter's error and asserts it is under 2 %.
+fn assert_within_two_percent(truth: &Params, estimate: &Params) {
+    for (name, t, e, error) in compare(truth, estimate) {
+        println!(
+            "{name}: truth {t:.4} estimate {e:.4} error {:.3}%",
+            100.0 * error
+        );
+        assert!(error < 0.02, "{name}: truth {t} estimate {e}");
+    }
+}
+
 fn estimate(spec: &SynthSpec, search: SearchConfig, name: &str) -> Params {
     let case = synth_case(spec).unwrap();
     let dir = temp_dir(name);
@@ -75,13 +86,7 @@ fn recovers_a_small_synthetic_case_within_two_percent() {
         ..SearchConfig::default_with_seed(5)
     };
     let estimate = estimate(&spec, search, "default");
-    for (name, t, e, error) in compare(&truth, &estimate) {
-        println!(
-            "{name}: truth {t:.4} estimate {e:.4} error {:.3}%",
-            100.0 * error
-        );
-        assert!(error < 0.02, "{name}: truth {t} estimate {e}");
-    }
+    assert_within_two_percent(&truth, &estimate);
 }
 
 #[test]
@@ -98,13 +103,7 @@ fn pixel_comparison_recovers_a_small_synthetic_case_within_two_percent() {
         ..SearchConfig::default_with_seed(5)
     };
     let estimate = estimate(&spec, search, "pixels");
-    for (name, t, e, error) in compare(&truth, &estimate) {
-        println!(
-            "{name}: truth {t:.4} estimate {e:.4} error {:.3}%",
-            100.0 * error
-        );
-        assert!(error < 0.02, "{name}: truth {t} estimate {e}");
-    }
+    assert_within_two_percent(&truth, &estimate);
 }
 
 #[test]
@@ -173,12 +172,6 @@ fn estimates_the_sun_when_the_scene_hides_it() {
         cloudfit_scene::load_params(&dir.join("output").join("params.json")).unwrap();
     let written_sun = written_sun.expect("params.json has sun_direction");
     assert!(written_sun.angle_between(DVec3::from_array(sun.direction)) < 1e-9);
-    for (name, t, e, error) in compare(&truth, &report.params) {
-        println!(
-            "{name}: truth {t:.4} estimate {e:.4} error {:.3}%",
-            100.0 * error
-        );
-        assert!(error < 0.02, "{name}: truth {t} estimate {e}");
-    }
+    assert_within_two_percent(&truth, &report.params);
     let _ = std::fs::remove_dir_all(&dir);
 }
