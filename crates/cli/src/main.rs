@@ -87,6 +87,10 @@ enum Command {
         /// A cloud mask for that photo.
         #[arg(long)]
         mask: Option<PathBuf>,
+        /// Longest step along a view ray, in voxels: 0.125 is the full quality; 0.25 renders
+        /// about 1.7 times faster at an RMSE of 2e-5 (docs/PERFORMANCE.md).
+        #[arg(long, default_value_t = RenderConfig::default().step, value_parser = positive_step)]
+        step: f64,
     },
     /// Print a volume's dimensions, bounds and density statistics.
     Info {
@@ -134,6 +138,17 @@ enum CompareArg {
     Pixels,
     /// By histograms (the paper's way).
     Histograms,
+}
+
+/// A parser of the render step: a finite number in [0.01, 16] voxels.
+fn positive_step(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
+    if !(0.01..=16.0).contains(&value) {
+        return Err(format!("must lie in [0.01, 16] voxels, got {value}"));
+    }
+    Ok(value)
 }
 
 /// A parser of whole numbers no smaller than `min`, for clap.
@@ -287,6 +302,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             photo,
             mask,
+            step,
         } => {
             let job = RenderJob {
                 scene,
@@ -294,7 +310,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 out: out.clone(),
                 photo,
                 mask,
-                render: RenderConfig::default(),
+                render: RenderConfig { step },
             };
             let (w, h, cloud) = cloudfit_estimate::run_render(&job)?;
             println!("wrote {} ({w}x{h}, {cloud} cloud pixels)", out.display());
