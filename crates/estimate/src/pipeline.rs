@@ -270,7 +270,10 @@ pub fn run_estimate(
 
     let mut search_config = job.search.clone();
     if search_config.sun.pixel_block == 0 {
-        search_config.sun.pixel_block = if is_jpeg(&job.photo) { 4 } else { 1 };
+        // A JPEG drops fine detail, and a photo shrunk to the working size holds area means
+        // where the render holds point samples: both are compared by block means.
+        let resized = (w, h) != (full_w, full_h);
+        search_config.sun.pixel_block = if is_jpeg(&job.photo) || resized { 4 } else { 1 };
     }
 
     // Precompute once.

@@ -71,7 +71,8 @@ pub struct SunSearchConfig {
     /// cloud, aligned to the image's grid, so to JPEG's 8 x 8 blocks) rather than single pixels:
     /// a JPEG drops the finest detail, which a per-pixel fit would read as a weaker light (on
     /// the validate cases' noisy JPEGs, 1: up to 17 % error, 2: 11 %, 4: 3.8 %, 8: 5.4 %, fewer
-    /// blocks fitting inside the cloud). 0 chooses: 4 for a JPEG photo, 1 otherwise.
+    /// blocks fitting inside the cloud). 0 chooses: 4 for a JPEG photo or one shrunk to the
+    /// working size (whose pixels are area means, the render's point samples), 1 otherwise.
     pub pixel_block: usize,
 }
 
