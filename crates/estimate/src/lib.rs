@@ -9,8 +9,8 @@
 //! render, the composite, the convergence plot and a report. When the photo shows the volume's
 //! own cloud through the scene's camera, it compares pixel by pixel instead ([`search_pixels`],
 //! [`Comparison`]), and it can estimate the sun's direction that way ([`estimate_sun`]).
-//! [`run_render`] is `cloudfit render`, [`run_demo`] is `cloudfit demo`, and [`synth_case`] makes the synthetic photos that the demo
-//! and `cargo xtask validate` estimate back.
+//! [`run_render`] is `cloudfit render`, [`run_demo`] is `cloudfit demo`, and [`synth_case`]
+//! makes the synthetic photos that the demo and `cargo xtask validate` estimate back.
 //!
 //! It is not a renderer (see `cloudfit-integrator`) nor a command-line tool (see `cloudfit`).
 //!
