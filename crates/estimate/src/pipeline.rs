@@ -292,7 +292,9 @@ pub fn run_estimate(
                     config.air.min * stage.air_distance,
                     config.air.max * stage.air_distance,
                 ),
-                sky_scale: crate::search::sky_scale_range(sky_from_photo),
+                sky_scale: crate::search::sky_scale_range(
+                    sky_from_photo && config.sun.pixel_block <= 1,
+                ),
             };
             let estimate = crate::estimate_sun(
                 &stage,
