@@ -1,21 +1,23 @@
-//! Estimating the sun's direction when the scene does not give it (the paper's future work,
-//! its section 7).
+//! The pixel-by-pixel comparison, and with it the sun's direction when the scene does not give
+//! it (the paper's future work, its section 7).
 //!
 //! A histogram cannot tell where the sun is: lighting a cloud from the left or from the right
 //! gives nearly the same colours, only in other places. So this search compares the photo with
 //! the render pixel by pixel, over a stratified subset of the photo's cloud pixels, which needs
 //! a photo of the volume's own cloud seen by the scene's camera (a synthetic photo, or a volume
-//! built to match the photo).
+//! built to match the photo). The same fit gives every other parameter when the photo is such
+//! a photo ([`crate::Comparison`]).
 //!
 //! For one sun direction and one extinction, the seen radiance of eq. 1 and 4 is, per channel,
-//! `I - I_sky = T (albedo * I_l A_p + ambient * I_l B_p + I_sky (E_p - 1))` with the air's
-//! transmittance `T = e^(-kappa_s d_c)`, linear in (albedo, ambient) for a fixed `T` and in `T`
-//! for fixed (albedo, ambient). So the best albedo, ambient and air extinctions for that
-//! direction and extinction come from a few closed-form least-squares steps on ten sums per
-//! channel; a 1D search finds the extinction; and only the sun direction is searched in earnest:
-//! first over an even spread of directions over the sky with a coarse sun lattice, then by
-//! Nelder-Mead from the best few with a finer one. The view rays are marched once
-//! ([`ViewPaths`]); each direction costs one sun lattice and one lookup along the kept paths.
+//! `I = s I_sky + T (albedo I_l A_p + ambient I_l B_p + s I_sky (E_p - 1))` with the air's
+//! transmittance `T = e^(-kappa_s d_c)` and a sky scale `s` (1 unless the sky was read from the
+//! photo): linear in (albedo, ambient) for fixed `(T, s)` and in `T` for the rest fixed. A 4 x 4
+//! Gram matrix per channel makes every residual O(1); a 2D Nelder-Mead over (albedo, ambient)
+//! with the rest in closed form, and a golden-section search over the extinction, give the best
+//! fit. Only the sun direction is searched in earnest: first over an even spread of directions
+//! over the sky with a coarse sun lattice, then by Nelder-Mead from the best few with finer
+//! ones. The view rays are marched once ([`ViewPaths`]); each direction costs one sun lattice
+//! and one lookup along the kept paths.
 
 use std::time::Instant;
 
