@@ -5,7 +5,7 @@
 //! `cloudfit estimate`: it precomputes the parameter-free light paths once ([`Stage`]), compares
 //! histograms of renders with the photo's ([`Objective`], eq. 5, with the per-channel air search
 //! of eq. 4), searches extinction, albedo and ambient with a binary genetic algorithm and then
-//! refines all six parameters below the genes' grid ([`search`]), and writes the parameters, the
+//! refines all six parameters below the genes' grid ([`search()`]), and writes the parameters, the
 //! render, the composite, the convergence plot and a report. When the photo shows the volume's
 //! own cloud through the scene's camera, it compares pixel by pixel instead ([`search_pixels`],
 //! [`Comparison`]), and it can estimate the sun's direction that way ([`estimate_sun`]).
