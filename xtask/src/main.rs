@@ -5,9 +5,9 @@
 //!   JPEG compression.
 //! - `validate [--quick] [--only MODE]`: estimate seeded synthetic cases back, print a table of
 //!   truth, estimate and relative error, and fail when any parameter is off by more than its
-//!   case's bound: 2 % for the exact photos (modes `mask` and `auto`), 5 % for the noisy JPEG
-//!   photos (mode `jpeg`), 2 % and 2 degrees of sun direction for the cases whose scene hides
-//!   the sun (mode `nosun`). `--only MODE` runs the cases of one mode; `--compare auto|pixels|
+//!   case's bound: 2 % for the exact photos (modes `mask`, `masksky` and `auto`), 5 % for the
+//!   noisy JPEG photos (mode `jpeg`), 2 % and 2 degrees of sun direction for the cases whose
+//!   scene hides the sun (mode `nosun`). `--only MODE` runs the cases of one mode; `--compare auto|pixels|
 //!   histograms` sets how each estimate compares the render with the photo (default auto).
 
 use std::path::{Path, PathBuf};
@@ -103,7 +103,7 @@ fn main() -> anyhow::Result<()> {
             );
             eprintln!("       cargo xtask probe --seed N [--paper-scale] [--emd]");
             eprintln!(
-                "       cargo xtask validate [--quick] [--only mask|auto|jpeg|nosun] [--compare auto|pixels|histograms]"
+                "       cargo xtask validate [--quick] [--only mask|masksky|auto|jpeg|nosun] [--compare auto|pixels|histograms]"
             );
             eprintln!("       cargo xtask bench [--quick]");
             bail!("unknown task")
@@ -517,7 +517,8 @@ fn read_exr_rgb(path: &Path) -> anyhow::Result<Vec<[f32; 3]>> {
 struct ValidateCase {
     /// The case's name in the table (`seed 3`, `paper scale`).
     name: String,
-    /// The table's mode label: `mask` (exact photo, mask given), `auto` (exact photo, mask and
+    /// The table's mode label: `mask` (exact photo, mask given), `masksky` (exact photo, mask
+    /// given, sky read from the photo), `auto` (exact photo, mask and
     /// sky found automatically), `jpeg` (noisy JPEG photo, mask given), `nosun` (exact photo,
     /// mask given, the sun's direction left out of the scene).
     mode: &'static str,
@@ -527,8 +528,9 @@ struct ValidateCase {
     bound: f64,
 }
 
-/// The exact-photo cases: seeds 1 to 10 and the paper-scale case, each with the mask given and
-/// with the mask and sky found automatically, within 2 % (`quick`: seeds 1 and 2).
+/// The exact-photo cases: seeds 1 to 10 and the paper-scale case, each with the mask given
+/// (`mask`), with the mask given and the sky read from the photo (`masksky`), and with the mask
+/// and sky found automatically (`auto`), within 2 % (`quick`: seeds 1 and 2).
 fn exact_photo_cases(quick: bool) -> Vec<ValidateCase> {
     let mut cases: Vec<(String, u64, bool)> = (1..=10)
         .map(|seed| (format!("seed {seed}"), seed, false))
@@ -540,7 +542,7 @@ fn exact_photo_cases(quick: bool) -> Vec<ValidateCase> {
     cases
         .into_iter()
         .flat_map(|(name, seed, paper_scale)| {
-            ["mask", "auto"].map(|mode| ValidateCase {
+            ["mask", "masksky", "auto"].map(|mode| ValidateCase {
                 name: name.clone(),
                 mode,
                 seed,
@@ -610,7 +612,7 @@ fn write_validate_input(
 ) -> anyhow::Result<cloudfit_estimate::SynthFiles> {
     Ok(match case.mode {
         "jpeg" => synth.write_noisy_jpeg(dir, false, noise_seed(case.seed))?,
-        "auto" => write_synth_case(synth, dir, true)?,
+        "auto" | "masksky" => write_synth_case(synth, dir, true)?,
         "nosun" => {
             let mut hidden = synth.clone();
             hidden.scene.sun.direction = None;
