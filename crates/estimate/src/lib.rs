@@ -40,6 +40,7 @@ mod pipeline;
 pub mod plot;
 mod prepare;
 mod search;
+mod simplex;
 mod sun;
 mod synth;
 pub mod transport;

@@ -698,58 +698,20 @@ fn refine(
             }
             simplex.push((x, f(&x).0));
         }
-        while evaluations.get() < config.refine_evaluations {
-            simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-            let diameter = simplex[1..]
-                .iter()
-                .map(|(x, _)| {
-                    (0..3)
-                        .map(|a| (x[a] - simplex[0].0[a]).abs())
-                        .fold(0.0, f64::max)
-                })
-                .fold(0.0, f64::max);
-            if diameter < 1e-7 {
-                break;
-            }
-            iteration += 1;
-            on_step(iteration, simplex[0].1);
-            let centroid =
-                [0, 1, 2].map(|a| simplex[..3].iter().map(|(x, _)| x[a]).sum::<f64>() / 3.0);
-            let worst = simplex[3];
-            let along =
-                |t: f64| clamp01([0, 1, 2].map(|a| centroid[a] + t * (worst.0[a] - centroid[a])));
-            let reflected = along(-1.0);
-            let fr = f(&reflected).0;
-            if fr < simplex[0].1 {
-                let expanded = along(-2.0);
-                let fe = f(&expanded).0;
-                simplex[3] = if fe < fr {
-                    (expanded, fe)
-                } else {
-                    (reflected, fr)
-                };
-            } else if fr < simplex[2].1 {
-                simplex[3] = (reflected, fr);
-            } else {
-                let contracted = if fr < worst.1 {
-                    along(-0.5)
-                } else {
-                    along(0.5)
-                };
-                let fc = f(&contracted).0;
-                if fc < worst.1.min(fr) {
-                    simplex[3] = (contracted, fc);
-                } else {
-                    // Shrink toward the best vertex.
-                    let best = simplex[0].0;
-                    for vertex in simplex.iter_mut().skip(1) {
-                        let x = [0, 1, 2].map(|a| best[a] + 0.5 * (vertex.0[a] - best[a]));
-                        *vertex = (x, f(&x).0);
-                    }
+        crate::simplex::minimise(
+            &mut simplex,
+            &mut |x| f(x).0,
+            &clamp01,
+            1e-7,
+            &mut |_, best| {
+                if evaluations.get() >= config.refine_evaluations {
+                    return false;
                 }
-            }
-        }
-        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+                iteration += 1;
+                on_step(iteration, best);
+                true
+            },
+        );
         let improved = simplex[0].1 < best_point.1;
         if simplex[0].1 <= best_point.1 {
             best_point = simplex[0];

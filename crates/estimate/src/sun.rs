@@ -449,9 +449,9 @@ fn solve3(m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<[f64; 3]> {
     }))
 }
 
-/// Nelder-Mead on a function of two variables from `start` with an initial simplex of edge
-/// `step`, until the simplex is smaller than `tolerance` or `max_evaluations` are spent.
-/// Returns the best point and its value.
+/// Nelder-Mead ([`crate::simplex::minimise`]) on a function of two variables from `start` with
+/// an initial simplex of edge `step`, until the simplex is smaller than `tolerance` or
+/// `max_evaluations` are spent. Returns the best point and its value.
 fn nelder_mead_2d(
     mut f: impl FnMut([f64; 2]) -> f64,
     start: [f64; 2],
@@ -459,65 +459,26 @@ fn nelder_mead_2d(
     max_evaluations: usize,
     tolerance: f64,
 ) -> ([f64; 2], f64) {
+    let spent = std::cell::Cell::new(0usize);
+    let mut counted = |x: &[f64; 2]| {
+        spent.set(spent.get() + 1);
+        f(*x)
+    };
     let mut simplex: Vec<([f64; 2], f64)> = [
         start,
         [start[0] + step, start[1]],
         [start[0], start[1] + step],
     ]
     .into_iter()
-    .map(|x| (x, f(x)))
+    .map(|x| (x, counted(&x)))
     .collect();
-    let mut spent = 3;
-    while spent < max_evaluations {
-        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let size = (1..3)
-            .map(|i| {
-                (simplex[i].0[0] - simplex[0].0[0])
-                    .abs()
-                    .max((simplex[i].0[1] - simplex[0].0[1]).abs())
-            })
-            .fold(0.0, f64::max);
-        if size < tolerance {
-            break;
-        }
-        let centroid = [0, 1].map(|a| 0.5 * (simplex[0].0[a] + simplex[1].0[a]));
-        let worst = simplex[2];
-        let along = |t: f64| [0, 1].map(|a| centroid[a] + t * (worst.0[a] - centroid[a]));
-        let reflected = along(-1.0);
-        let fr = f(reflected);
-        spent += 1;
-        if fr < simplex[0].1 {
-            let expanded = along(-2.0);
-            let fe = f(expanded);
-            spent += 1;
-            simplex[2] = if fe < fr {
-                (expanded, fe)
-            } else {
-                (reflected, fr)
-            };
-        } else if fr < simplex[1].1 {
-            simplex[2] = (reflected, fr);
-        } else {
-            let contracted = if fr < worst.1 {
-                along(-0.5)
-            } else {
-                along(0.5)
-            };
-            let fc = f(contracted);
-            spent += 1;
-            if fc < worst.1.min(fr) {
-                simplex[2] = (contracted, fc);
-            } else {
-                let best = simplex[0].0;
-                for vertex in simplex.iter_mut().skip(1) {
-                    let x = [0, 1].map(|a| best[a] + 0.5 * (vertex.0[a] - best[a]));
-                    *vertex = (x, f(x));
-                    spent += 1;
-                }
-            }
-        }
-    }
-    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+    crate::simplex::minimise(
+        &mut simplex,
+        &mut counted,
+        &|x| x,
+        tolerance,
+        &mut |_, _| spent.get() < max_evaluations,
+    );
     simplex[0]
 }
 
