@@ -103,12 +103,8 @@ mod tests {
             })
             .collect();
         minimise(&mut simplex, &mut f, &|x| x, 1e-9, &mut |_, _| true);
-        for a in 0..3 {
-            assert!(
-                (simplex[0].0[a] - target[a]).abs() < 1e-6,
-                "{:?}",
-                simplex[0]
-            );
+        for (found, want) in simplex[0].0.iter().zip(target) {
+            assert!((found - want).abs() < 1e-6, "{:?}", simplex[0]);
         }
         assert!(simplex.windows(2).all(|w| w[0].1 <= w[1].1));
         assert!(calls < 2000, "{calls} calls");
