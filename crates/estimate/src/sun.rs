@@ -81,6 +81,23 @@ pub struct SunSearchConfig {
 /// Fewest pixels (or blocks) a pixel fit compares.
 const MIN_GROUPS: usize = 12;
 
+/// [`EstimateError::Input`] saying `consequence` when `data` has fewer than [`MIN_GROUPS`]
+/// pixels (or `block x block` blocks).
+fn enough_groups(data: &PixelData, block: usize, consequence: &str) -> Result<(), EstimateError> {
+    if data.group_count() >= MIN_GROUPS {
+        return Ok(());
+    }
+    let unit = if block == 1 {
+        "pixels".to_string()
+    } else {
+        format!("{block}x{block} blocks")
+    };
+    Err(EstimateError::Input(format!(
+        "only {} of the photo's cloud {unit} see the volume's cloud: {consequence}",
+        data.group_count()
+    )))
+}
+
 impl Default for SunSearchConfig {
     fn default() -> Self {
         Self {
@@ -673,17 +690,7 @@ pub(crate) fn fit_pixels(
         |k| photo[pixels[k] as usize],
         |k| sky_per_cloud_pixel[subset[k] as usize],
     );
-    if data.group_count() < MIN_GROUPS {
-        return Err(EstimateError::Input(format!(
-            "only {} of the photo's cloud {} see the volume's cloud: too few to fit",
-            data.group_count(),
-            if block == 1 {
-                "pixels".to_string()
-            } else {
-                format!("{block}x{block} blocks")
-            }
-        )));
-    }
+    enough_groups(&data, block, "too few to fit")?;
     let subset: Vec<u32> = kept.iter().map(|&k| subset[k as usize]).collect();
     let evaluator = Evaluator::with_subset(samples, subset, EvaluatorConfig::default());
     let start = Instant::now();
@@ -757,17 +764,11 @@ pub fn estimate_sun(
         |k| photo[paths_pixels[k] as usize],
         |k| sky[paths_pixels[k] as usize],
     );
-    if data.group_count() < MIN_GROUPS {
-        return Err(EstimateError::Input(format!(
-            "only {} of the photo's cloud {} see the volume's cloud: the sun's direction cannot be estimated (check the camera, or give sun.direction)",
-            data.group_count(),
-            if block == 1 {
-                "pixels".to_string()
-            } else {
-                format!("{block}x{block} blocks")
-            }
-        )));
-    }
+    enough_groups(
+        &data,
+        block,
+        "the sun's direction cannot be estimated (check the camera, or give sun.direction)",
+    )?;
     let sun_color = stage.sun_color;
     let mut evaluated = 0usize;
     let mut history: Vec<(f64, f64)> = Vec::new();
@@ -1014,6 +1015,9 @@ mod tests {
         let (data, kept) = PixelData::grouped(&given, w, 4, |_| [0.1; 3], |_| [0.2; 3]);
         assert_eq!(data.group_count(), 1);
         assert_eq!(kept, (0..16).collect::<Vec<u32>>());
+        // One block is too few to fit, and the message says what was counted.
+        let message = enough_groups(&data, 4, "too few").unwrap_err().to_string();
+        assert!(message.contains("only 1 of the photo's cloud 4x4 blocks"), "{message}");
     }
 
     #[test]
