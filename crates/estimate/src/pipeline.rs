@@ -278,30 +278,20 @@ pub fn run_estimate(
 
     // Precompute once.
     let stage = Stage::new(&scene, w, h, work_sky, &job.precompute)?;
+    let sky_image = stage.sky_image();
+    let work_linear = decode(&work_photo.codes);
+    search_config.fit_sky_level = sky_from_photo;
     let (sun_direction, sun_estimate) = match given_sun {
         Some(direction) => (direction, None),
         None => {
             let t = Instant::now();
-            let linear = decode(&work_photo.codes);
             let config = &search_config;
-            let ranges = crate::FitRanges {
-                extinction: config.extinction,
-                albedo: config.albedo,
-                ambient: config.ambient,
-                air_depth: crate::Range::new(
-                    config.air.min * stage.air_distance,
-                    config.air.max * stage.air_distance,
-                ),
-                sky_scale: crate::search::sky_scale_range(
-                    sky_from_photo && config.sun.pixel_block <= 1,
-                ),
-            };
             let estimate = crate::estimate_sun(
                 &stage,
-                &linear,
+                &work_linear,
                 &work_mask,
-                &stage.sky_image(),
-                &ranges,
+                &sky_image,
+                &crate::search::fit_ranges(config, stage.air_distance),
                 &config.sun,
                 &mut |step, total| {
                     progress(&Progress {
@@ -326,8 +316,6 @@ pub fn run_estimate(
     let sun_depth = stage.sun_depth(sun_direction, &job.precompute.sun)?;
     timings.sun_depth = t.elapsed().as_secs_f64();
 
-    let sky_image = stage.sky_image();
-    search_config.fit_sky_level = sky_from_photo;
     let mut compared_mask = work_mask.clone();
     if job.mask.is_none() {
         // An automatic mask holds what departs visibly from the sky, with holes filled; compare
@@ -373,7 +361,7 @@ pub fn run_estimate(
     // The pixel fit needs the samples of the pixels it compares only.
     let samples = if match_pixels {
         let fitted = crate::sun::usable_pixels(
-            &decode(&work_photo.codes),
+            &work_linear,
             &work_mask,
             search_config.sun.final_pixels,
             w,
@@ -399,7 +387,7 @@ pub fn run_estimate(
         let mut result = crate::search::search_pixels(
             &samples,
             &sky_per_cloud,
-            &decode(&work_photo.codes),
+            &work_linear,
             &work_mask,
             target,
             stage.sun_color,

@@ -763,12 +763,24 @@ fn visible_pixels(
         .collect()
 }
 
+/// The ranges the pixel fit keeps to under `config`, with the air's extinction turned into
+/// optical depth over `air_distance`.
+pub(crate) fn fit_ranges(config: &SearchConfig, air_distance: f64) -> crate::FitRanges {
+    crate::FitRanges {
+        extinction: config.extinction,
+        albedo: config.albedo,
+        ambient: config.ambient,
+        air_depth: Range::new(config.air.min * air_distance, config.air.max * air_distance),
+        sky_scale: sky_scale_range(config.fit_sky_level && config.sun.pixel_block <= 1),
+    }
+}
+
 /// How far the pixel fit may scale each channel's sky: within 1.5 % when it was read from the
 /// photo (whose 8-bit codes fix it only to within half a code), not at all otherwise. Block
 /// means (a JPEG, a shrunk photo) keep it fixed: the blocks lie inside the cloud, where the sky
 /// scale and the air trade off (on the noisy JPEGs with the sky from the photo, fitting it gave
 /// 3.8 / 5.4 / 12.5 % worst errors on seeds 1, 4, 7, fixing it 4.6 / 4.5 / 2.4 %).
-pub(crate) fn sky_scale_range(sky_from_photo: bool) -> Range {
+fn sky_scale_range(sky_from_photo: bool) -> Range {
     if sky_from_photo {
         Range::new(0.985, 1.015)
     } else {
@@ -799,13 +811,7 @@ pub fn search_pixels(
     config: &SearchConfig,
 ) -> Result<SearchResult, EstimateError> {
     let start = Instant::now();
-    let ranges = crate::FitRanges {
-        extinction: config.extinction,
-        albedo: config.albedo,
-        ambient: config.ambient,
-        air_depth: Range::new(config.air.min * air_distance, config.air.max * air_distance),
-        sky_scale: sky_scale_range(config.fit_sky_level && config.sun.pixel_block <= 1),
-    };
+    let ranges = fit_ranges(config, air_distance);
     let (params, fit_history) = crate::sun::fit_pixels(
         samples,
         sky_per_cloud_pixel,
