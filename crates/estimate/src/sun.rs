@@ -1017,7 +1017,10 @@ mod tests {
         assert_eq!(kept, (0..16).collect::<Vec<u32>>());
         // One block is too few to fit, and the message says what was counted.
         let message = enough_groups(&data, 4, "too few").unwrap_err().to_string();
-        assert!(message.contains("only 1 of the photo's cloud 4x4 blocks"), "{message}");
+        assert!(
+            message.contains("only 1 of the photo's cloud 4x4 blocks"),
+            "{message}"
+        );
     }
 
     #[test]
