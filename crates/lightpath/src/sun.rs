@@ -56,14 +56,25 @@ pub struct SunDepth {
     spacing: f64,
     near_field: f64,
     rays: [usize; 2],
-    /// Per ray: first stored depth index, offset into `depths`, number stored, total depth.
-    ray_first: Vec<u32>,
-    ray_offset: Vec<u32>,
-    ray_len: Vec<u32>,
-    ray_total: Vec<f32>,
-    depths: Vec<f32>,
-    /// Density at each stored lattice point: the slope of the depth along the ray.
-    densities: Vec<f32>,
+    /// Per ray, `rays[1]` consecutive rays per step along `axis_a`.
+    ray_spans: Vec<RaySpan>,
+    /// Depth and density at each stored lattice point, ray after ray; the density is the slope
+    /// of the depth along the ray.
+    points: Vec<[f32; 2]>,
+}
+
+/// Where one lattice ray's stored stretch lies: one record, so that a lookup touches one cache
+/// line for it.
+#[derive(Clone, Copy, Debug, Default)]
+struct RaySpan {
+    /// Depth index of the first stored point.
+    first: u32,
+    /// Offset of that point in [`SunDepth::points`].
+    offset: u32,
+    /// Number of stored points (0 for a ray that misses the cloud).
+    len: u32,
+    /// The ray's total depth, the value past its stored stretch.
+    total: f32,
 }
 
 impl SunDepth {
@@ -180,20 +191,17 @@ impl SunDepth {
                 (k_first as u32, depth as f32, depths, densities)
             })
             .collect();
-        let mut ray_first = Vec::with_capacity(n_rays);
-        let mut ray_offset = Vec::with_capacity(n_rays);
-        let mut ray_len = Vec::with_capacity(n_rays);
-        let mut ray_total = Vec::with_capacity(n_rays);
+        let mut ray_spans = Vec::with_capacity(n_rays);
         let stored = per_ray.iter().map(|r| r.2.len()).sum();
-        let mut depths = Vec::with_capacity(stored);
-        let mut densities = Vec::with_capacity(stored);
+        let mut points = Vec::with_capacity(stored);
         for (first, total, ray_depths, ray_densities) in per_ray {
-            ray_first.push(first);
-            ray_offset.push(depths.len() as u32);
-            ray_len.push(ray_depths.len() as u32);
-            ray_total.push(total);
-            depths.extend_from_slice(&ray_depths);
-            densities.extend_from_slice(&ray_densities);
+            ray_spans.push(RaySpan {
+                first,
+                offset: points.len() as u32,
+                len: ray_depths.len() as u32,
+                total,
+            });
+            points.extend(ray_depths.iter().zip(&ray_densities).map(|(&d, &r)| [d, r]));
         }
         Ok(Self {
             direction,
@@ -204,12 +212,8 @@ impl SunDepth {
             spacing,
             near_field,
             rays,
-            ray_first,
-            ray_offset,
-            ray_len,
-            ray_total,
-            depths,
-            densities,
+            ray_spans,
+            points,
         })
     }
 
@@ -223,12 +227,8 @@ impl SunDepth {
             spacing,
             near_field: 1.0,
             rays: [0, 0],
-            ray_first: Vec::new(),
-            ray_offset: Vec::new(),
-            ray_len: Vec::new(),
-            ray_total: Vec::new(),
-            depths: Vec::new(),
-            densities: Vec::new(),
+            ray_spans: Vec::new(),
+            points: Vec::new(),
         }
     }
 
@@ -239,27 +239,30 @@ impl SunDepth {
 
     /// Bytes held by the lattice.
     pub fn memory_bytes(&self) -> usize {
-        4 * (2 * self.depths.len() + 4 * self.ray_first.len())
+        std::mem::size_of_val(self.points.as_slice())
+            + std::mem::size_of_val(self.ray_spans.as_slice())
     }
 
-    /// Depth and density of lattice point `k` on ray `(ia, ib)`: 0 before the ray's stored
-    /// stretch and outside the lattice, the ray's total after it.
+    /// Depth and density of lattice points `k` and `k + 1` on ray `(ia, ib)`: 0 before the
+    /// ray's stored stretch and outside the lattice, the ray's total after it.
     #[inline]
-    fn lattice_point(&self, ia: isize, ib: isize, k: isize) -> (f64, f64) {
+    fn lattice_pair(&self, ia: isize, ib: isize, k: isize) -> [(f64, f64); 2] {
         if ia < 0 || ib < 0 || ia >= self.rays[0] as isize || ib >= self.rays[1] as isize {
-            return (0.0, 0.0);
+            return [(0.0, 0.0); 2];
         }
-        let ray = ia as usize * self.rays[1] + ib as usize;
-        let first = self.ray_first[ray] as isize;
-        let len = self.ray_len[ray] as isize;
-        if k < first || len == 0 {
-            (0.0, 0.0)
-        } else if k >= first + len {
-            (f64::from(self.ray_total[ray]), 0.0)
-        } else {
-            let idx = self.ray_offset[ray] as usize + (k - first) as usize;
-            (f64::from(self.depths[idx]), f64::from(self.densities[idx]))
-        }
+        let span = self.ray_spans[ia as usize * self.rays[1] + ib as usize];
+        let (first, len) = (span.first as isize, span.len as isize);
+        let point = |k: isize| {
+            if k < first || len == 0 {
+                (0.0, 0.0)
+            } else if k >= first + len {
+                (f64::from(span.total), 0.0)
+            } else {
+                let [depth, density] = self.points[span.offset as usize + (k - first) as usize];
+                (f64::from(depth), f64::from(density))
+            }
+        };
+        [point(k), point(k + 1)]
     }
 
     /// The sun density depth at world point `point`, from the lattice alone: along each of the
@@ -294,8 +297,7 @@ impl SunDepth {
                 if w == 0.0 {
                     continue;
                 }
-                let (d0, rho0) = self.lattice_point(a0 + da, b0 + db, k0);
-                let (d1, rho1) = self.lattice_point(a0 + da, b0 + db, k0 + 1);
+                let [(d0, rho0), (d1, rho1)] = self.lattice_pair(a0 + da, b0 + db, k0);
                 let along = h00 * d0 + h01 * d1 + self.spacing * (h10 * rho0 + h11 * rho1);
                 // The depth never decreases along the ray: keep the cubic inside its end values.
                 value += w * along.clamp(d0, d1.max(d0));
