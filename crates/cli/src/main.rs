@@ -310,7 +310,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 out: out.clone(),
                 photo,
                 mask,
-                render: RenderConfig { step },
+                render: RenderConfig {
+                    step,
+                    ..RenderConfig::default()
+                },
             };
             let (w, h, cloud) = cloudfit_estimate::run_render(&job)?;
             println!("wrote {} ({w}x{h}, {cloud} cloud pixels)", out.display());

@@ -52,5 +52,7 @@ mod segment;
 pub use error::IntegratorError;
 pub use evaluator::{CloudTerms, EARLY_EXIT_TRANSMITTANCE, Evaluator, EvaluatorConfig};
 pub use params::Params;
-pub use render::{Image, RayTerms, RenderConfig, Setup, ray_terms, render};
+pub use render::{
+    Image, RENDER_EXIT_TRANSMITTANCE, RayTerms, RenderConfig, Setup, ray_terms, render,
+};
 pub use segment::{attenuated_mass, sun_segment};

@@ -66,11 +66,24 @@ impl Setup<'_> {
 pub struct RenderConfig {
     /// Longest segment along a view ray, in units of the smallest voxel edge.
     pub step: f64,
+    /// A view ray stops once its transmittance through the cloud, `e^(-kappa tau)`, falls below
+    /// this. The light left out is then at most this fraction of what an opaque, fully lit cloud
+    /// sends (`I_l (albedo + ambient) / extinction`), and the sky seen through the rest of the
+    /// cloud is overstated by at most this fraction of the sky. 0 marches every ray to its end.
+    pub exit_transmittance: f64,
 }
+
+/// [`RenderConfig::exit_transmittance`] by default: 1e-5, some 200 times below half a code of
+/// an 8-bit photo at white. Past it a ray's march would cost a fifth more for nothing a photo
+/// can show (`cargo xtask bench` and docs/PERFORMANCE.md have the figures).
+pub const RENDER_EXIT_TRANSMITTANCE: f64 = 1e-5;
 
 impl Default for RenderConfig {
     fn default() -> Self {
-        Self { step: 0.125 }
+        Self {
+            step: 0.125,
+            exit_transmittance: RENDER_EXIT_TRANSMITTANCE,
+        }
     }
 }
 
@@ -126,7 +139,8 @@ impl RayTerms {
 
 /// The terms of eq. 1 along the ray `origin + t * direction` for `extinction`, marched with
 /// segments of at most `step` world units; each segment is integrated exactly for its constant
-/// density (DESIGN section 7).
+/// density (DESIGN section 7). The march stops once the ray's transmittance is below
+/// `exit_transmittance` (see [`RenderConfig::exit_transmittance`]; 0 never stops).
 pub fn ray_terms(
     medium: &Medium<'_>,
     sun_depth: &SunDepth,
@@ -134,16 +148,17 @@ pub fn ray_terms(
     direction: DVec3,
     extinction: f64,
     step: f64,
+    exit_transmittance: f64,
 ) -> RayTerms {
     let grid = medium.grid();
     let mut view_depth = 0.0f64;
     let mut sun = 0.0f64;
     // Consecutive segments share an end point: look its sun depth up once.
     let mut last_end: Option<(f64, f64)> = None;
-    // Past this view depth the transmittance is below EARLY_EXIT_TRANSMITTANCE: what is left
-    // changes the pixel by less than 1e-7 / extinction of density mass-equivalent.
-    let depth_limit = if extinction > 0.0 {
-        -crate::EARLY_EXIT_TRANSMITTANCE.ln() / extinction
+    // Past this view depth the transmittance is below exit_transmittance: what is left changes
+    // the pixel by less than exit_transmittance / extinction of density mass-equivalent.
+    let depth_limit = if extinction > 0.0 && exit_transmittance > 0.0 {
+        -exit_transmittance.ln() / extinction
     } else {
         f64::INFINITY
     };
@@ -169,7 +184,7 @@ pub fn ray_terms(
     });
     if stopped_early {
         // The rest of the ray is opaque at this extinction: its density depth only enters
-        // through e^(-kappa tau(T)), already below 1e-7; finish tau(T) coarsely.
+        // through e^(-kappa tau(T)), already below exit_transmittance; finish tau(T) coarsely.
         view_depth = view_depth.max(depth_limit);
     }
     RayTerms {
@@ -180,13 +195,20 @@ pub fn ray_terms(
     }
 }
 
-/// Renders the image of eq. 1 and 4 for `params`, rows in parallel.
+/// Side of the square pixel tiles the renderer hands to its threads.
+const RENDER_TILE: usize = 16;
+
+/// One pixel of a rendered tile: its index, radiance, cloud flag and transmittance.
+type RenderedPixel = (usize, [f32; 3], bool, f32);
+
+/// Renders the image of eq. 1 and 4 for `params`, tiles of pixels in parallel.
 ///
 /// Pixels whose ray misses the cloud show the sky exactly.
 ///
 /// # Errors
-/// [`IntegratorError::Params`] for a negative or non-finite parameter, or the errors of
-/// [`Setup::validate`].
+/// [`IntegratorError::Params`] for a negative or non-finite parameter, the errors of
+/// [`Setup::validate`], and [`IntegratorError::Setup`] for an exit transmittance outside
+/// `[0, 1)`.
 pub fn render(
     setup: &Setup<'_>,
     params: &Params,
@@ -194,41 +216,68 @@ pub fn render(
 ) -> Result<Image, IntegratorError> {
     params.validate().map_err(IntegratorError::Params)?;
     setup.validate()?;
+    if !(0.0..1.0).contains(&config.exit_transmittance) {
+        return Err(IntegratorError::Setup(format!(
+            "render exit transmittance {} must be in [0, 1)",
+            config.exit_transmittance
+        )));
+    }
     let camera = setup.camera;
     let (width, height) = (camera.width(), camera.height());
     let step = config.step.max(1e-3) * setup.medium.grid().voxel_size().min_element();
     let mut pixels = vec![[0.0f32; 3]; width * height];
     let mut cloud = vec![false; width * height];
     let mut transmittance = vec![1.0f32; width * height];
-    pixels
-        .par_chunks_mut(width)
-        .zip(cloud.par_chunks_mut(width))
-        .zip(transmittance.par_chunks_mut(width))
-        .enumerate()
-        .for_each(|(y, ((row, row_cloud), row_transmittance))| {
-            for x in 0..width {
-                let direction = camera.ray_direction(x, y);
-                let sky = setup.sky.radiance(x, y, direction);
-                let terms = ray_terms(
-                    setup.medium,
-                    setup.sun_depth,
-                    camera.position(),
-                    direction,
-                    params.extinction,
-                    step,
-                );
-                if terms.view_depth > CLOUD_DEPTH_THRESHOLD {
-                    row_cloud[x] = true;
-                    row_transmittance[x] = terms.transmittance as f32;
-                    row[x] = [0, 1, 2].map(|c| {
-                        terms.radiance(params, c, setup.sun_color[c], sky[c], setup.air_distance)
-                            as f32
-                    });
-                } else {
-                    row[x] = sky.map(|v| v as f32);
+    // Square tiles rather than rows: the rays of a tile stay close together all the way through
+    // the cloud, so their sun-depth lookups hit the same part of the lattice while it is in cache.
+    let tiles_x = width.div_ceil(RENDER_TILE);
+    let tiles_y = height.div_ceil(RENDER_TILE);
+    let rendered: Vec<Vec<RenderedPixel>> = (0..tiles_x * tiles_y)
+        .into_par_iter()
+        .map(|tile| {
+            let (x0, y0) = (
+                (tile % tiles_x) * RENDER_TILE,
+                (tile / tiles_x) * RENDER_TILE,
+            );
+            let mut out = Vec::with_capacity(RENDER_TILE * RENDER_TILE);
+            for y in y0..(y0 + RENDER_TILE).min(height) {
+                for x in x0..(x0 + RENDER_TILE).min(width) {
+                    let direction = camera.ray_direction(x, y);
+                    let sky = setup.sky.radiance(x, y, direction);
+                    let terms = ray_terms(
+                        setup.medium,
+                        setup.sun_depth,
+                        camera.position(),
+                        direction,
+                        params.extinction,
+                        step,
+                        config.exit_transmittance,
+                    );
+                    let pixel = y * width + x;
+                    if terms.view_depth > CLOUD_DEPTH_THRESHOLD {
+                        let value = [0, 1, 2].map(|c| {
+                            terms.radiance(
+                                params,
+                                c,
+                                setup.sun_color[c],
+                                sky[c],
+                                setup.air_distance,
+                            ) as f32
+                        });
+                        out.push((pixel, value, true, terms.transmittance as f32));
+                    } else {
+                        out.push((pixel, sky.map(|v| v as f32), false, 1.0));
+                    }
                 }
             }
-        });
+            out
+        })
+        .collect();
+    for (pixel, value, is_cloud, through) in rendered.into_iter().flatten() {
+        pixels[pixel] = value;
+        cloud[pixel] = is_cloud;
+        transmittance[pixel] = through;
+    }
     Ok(Image {
         width,
         height,

@@ -116,3 +116,75 @@ fn segment_integrals_are_exact_and_finite() {
     let exact = ((-10.0f64).exp() - (-50.0f64).exp()) / 40.0;
     assert!((grown - exact).abs() <= 1e-12 * exact);
 }
+
+#[test]
+fn the_early_exit_leaves_out_no_more_than_its_bound() {
+    // A dense cube lit from the side: every ray through it passes a transmittance of 1e-5 long
+    // before it leaves. What the exit leaves out is at most exit * (I_l (beta + I_m) / kappa +
+    // I_sky) per channel (RenderConfig::exit_transmittance), and it must leave out something.
+    let scene = scene(DVec3::new(1.0, 0.4, -0.2), 2.0);
+    let params = Params {
+        extinction: 3.0,
+        albedo: 0.8,
+        ambient: 0.3,
+        air_extinction: [0.0; 3],
+    };
+    let full = scene.render(
+        &params,
+        &RenderConfig {
+            exit_transmittance: 0.0,
+            ..RenderConfig::default()
+        },
+    );
+    let config = RenderConfig::default();
+    let early = scene.render(&params, &config);
+    let mut largest = 0.0f64;
+    for (a, b) in full.pixels.iter().zip(&early.pixels) {
+        for c in 0..3 {
+            let sky = [0.2, 0.4, 0.8][c];
+            let bound = config.exit_transmittance * ((0.8 + 0.3) / 3.0 + sky);
+            let difference = (f64::from(a[c]) - f64::from(b[c])).abs();
+            assert!(difference <= bound + 1e-7, "{difference} > {bound}");
+            largest = largest.max(difference);
+        }
+    }
+    assert!(full.cloud.iter().all(|&c| c));
+    assert!(largest > 0.0, "the exit left out nothing: is it on?");
+}
+
+#[test]
+fn an_exit_transmittance_outside_0_1_is_refused() {
+    let scene = scene(DVec3::Y, 1.0);
+    let medium = cloudfit_lightpath::Medium::new(&scene.grid, Some(&scene.occupancy));
+    let sun_depth = cloudfit_lightpath::SunDepth::new(
+        &medium,
+        scene.sun_direction,
+        &cloudfit_lightpath::SunDepthConfig::default(),
+    )
+    .unwrap();
+    let setup = cloudfit_integrator::Setup {
+        medium: &medium,
+        sun_depth: &sun_depth,
+        camera: &scene.camera,
+        sun_color: scene.sun_color,
+        sky: &scene.sky,
+        air_distance: scene.air_distance,
+    };
+    let params = Params {
+        extinction: 1.0,
+        albedo: 0.5,
+        ambient: 0.1,
+        air_extinction: [0.0; 3],
+    };
+    for exit in [1.0, -0.1, f64::NAN] {
+        let config = RenderConfig {
+            exit_transmittance: exit,
+            ..RenderConfig::default()
+        };
+        let error = cloudfit_integrator::render(&setup, &params, &config).unwrap_err();
+        assert!(
+            error.to_string().contains("exit transmittance"),
+            "{exit}: {error}"
+        );
+    }
+}

@@ -13,7 +13,7 @@
 //! `e^(-kappa tau)`.
 
 use cloudfit_atmosphere::Sky;
-use cloudfit_integrator::{EARLY_EXIT_TRANSMITTANCE, Params, RenderConfig, ray_terms};
+use cloudfit_integrator::{Params, RenderConfig, ray_terms};
 use cloudfit_lightpath::{
     CLOUD_DEPTH_THRESHOLD, Camera, Medium, SunDepth, SunDepthConfig, line_density_depth,
 };
@@ -392,7 +392,15 @@ proptest! {
         let sun_depth =
             SunDepth::new(&medium, scene.sun_direction, &SunDepthConfig::default()).unwrap();
         let step = config.step * scene.grid.voxel_size().min_element();
-        let terms = ray_terms(&medium, &sun_depth, camera.position(), direction, 0.0, step);
+        let terms = ray_terms(
+            &medium,
+            &sun_depth,
+            camera.position(),
+            direction,
+            0.0,
+            step,
+            config.exit_transmittance,
+        );
         prop_assert!(
             (terms.view_depth - exact).abs() <= 2e-7 * exact,
             "view depth {} vs line_density_depth {}", terms.view_depth, exact
@@ -405,10 +413,10 @@ proptest! {
             prop_assert!(image.cloud[centre], "depth {} but not a cloud pixel", exact);
             let expected = (-extinction * exact).exp();
             let actual = f64::from(image.transmittance[centre]);
-            // The depth to f32 rounding, kappa times it in the exponent, and the early exit
-            // below a transmittance of 1e-7.
+            // The depth to f32 rounding, kappa times it in the exponent, and the render's early
+            // exit below its exit transmittance.
             let slack =
-                2e-7 * (1.0 + extinction * exact) * expected + 1.1 * EARLY_EXIT_TRANSMITTANCE;
+                2e-7 * (1.0 + extinction * exact) * expected + 1.1 * config.exit_transmittance;
             prop_assert!(
                 (actual - expected).abs() <= slack,
                 "transmittance {} vs e^(-{} * {}) = {}", actual, extinction, exact, expected

@@ -143,7 +143,10 @@ fn build(input: &SceneInput, zero: bool) -> Scene {
 
 /// Coarser than the default step, to keep a case cheap; the properties hold for any step.
 fn render_config() -> RenderConfig {
-    RenderConfig { step: 0.25 }
+    RenderConfig {
+        step: 0.25,
+        ..RenderConfig::default()
+    }
 }
 
 proptest! {
