@@ -50,7 +50,10 @@ mod render;
 mod segment;
 
 pub use error::IntegratorError;
-pub use evaluator::{CloudTerms, EARLY_EXIT_TRANSMITTANCE, Evaluator, EvaluatorConfig};
+pub use evaluator::{
+    CloudTerms, EARLY_EXIT_TRANSMITTANCE, Evaluator, EvaluatorConfig, PANEL_NODES, PANEL_RATIO,
+    TermPanel,
+};
 pub use params::Params;
 pub use render::{
     Image, RENDER_EXIT_TRANSMITTANCE, RayTerms, RenderConfig, Setup, ray_terms, render,

@@ -4,6 +4,7 @@
 mod closed_forms;
 mod extremes;
 mod grazing;
+mod panels;
 mod properties;
 mod reference;
 
