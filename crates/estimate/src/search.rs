@@ -6,7 +6,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use cloudfit_histogram::ChannelHistogram;
-use cloudfit_integrator::{CloudTerms, Evaluator, EvaluatorConfig, Params};
+use cloudfit_integrator::{
+    CloudTerms, Evaluator, EvaluatorConfig, PANEL_NODES, PANEL_RATIO, Params, TermPanel,
+};
 use cloudfit_lightpath::ViewSamples;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -248,6 +250,48 @@ impl<'a> TermCache<'a> {
             .entry(extinction.to_bits())
             .or_insert_with(|| Arc::new(evaluator.terms(extinction)))
             .clone()
+    }
+}
+
+/// The [`TermPanel`]s a refinement has made, one per extinction interval `[r^k, r^(k+1)]` of
+/// ratio `r` = [`PANEL_RATIO`]: every Nelder-Mead step moves the extinction, and reading the sun
+/// term from a panel costs [`PANEL_NODES`] multiply-adds a pixel where summing its samples again
+/// costs hundreds of exponentials.
+struct PanelCache {
+    enabled: bool,
+    panels: HashMap<i64, TermPanel>,
+}
+
+impl PanelCache {
+    fn new(enabled: bool) -> Self {
+        Self {
+            enabled,
+            panels: HashMap::new(),
+        }
+    }
+
+    /// The terms at `extinction`: from its panel (made on first use) when enabled and the
+    /// extinction is positive, summed exactly otherwise.
+    fn terms(&mut self, evaluator: &Evaluator<'_>, extinction: f64) -> CloudTerms {
+        if !(self.enabled && extinction > 0.0 && extinction.is_finite()) {
+            return evaluator.terms(extinction);
+        }
+        let ends = |index: i64| {
+            let lo = PANEL_RATIO.powf(index as f64);
+            (lo, lo * PANEL_RATIO)
+        };
+        let mut index = (extinction.ln() / PANEL_RATIO.ln()).floor() as i64;
+        // The logarithm's rounding may put the extinction a hair outside its interval.
+        if extinction < ends(index).0 {
+            index -= 1;
+        } else if extinction > ends(index).1 {
+            index += 1;
+        }
+        let panel = self.panels.entry(index).or_insert_with(|| {
+            let (lo, hi) = ends(index);
+            evaluator.panel(lo, hi, PANEL_NODES)
+        });
+        evaluator.terms_from_panel(panel, extinction)
     }
 }
 
@@ -660,6 +704,7 @@ fn refine(
         [0, 1, 2].map(|a| ranges[a].clamp(ranges[a].min + x[a] * ranges[a].width()))
     };
     let evaluations = std::cell::Cell::new(0usize);
+    let mut panels = PanelCache::new(config.evaluator.interpolate_extinction);
     let mut cache: HashMap<[u64; 3], (f64, [f64; 3])> = HashMap::new();
     let mut f = |x: &[f64; 3]| -> (f64, [f64; 3]) {
         let p = to_params(x);
@@ -668,7 +713,7 @@ fn refine(
             return hit;
         }
         evaluations.set(evaluations.get() + 1);
-        let terms = evaluator.terms(p[0]);
+        let terms = panels.terms(&evaluator, p[0]);
         let result = objective.evaluate(&terms, p[1], p[2]);
         cache.insert(key, result);
         result
