@@ -153,14 +153,19 @@ impl Objective {
         air_extinction: f64,
         counts: &mut [u32; 256],
     ) -> f64 {
-        counts.fill(0);
         let sun = self.sun_color[channel] as f32;
         let (albedo, ambient) = (albedo as f32, ambient as f32);
         let air = (-air_extinction * self.air_distance).exp() as f32;
         let sky = &self.sky[channel];
+        // Four interleaved histograms: consecutive pixels often fall in the same bin, and one
+        // histogram would make each count wait for the previous one.
+        let mut partial = [[0u32; 256]; 4];
         for (i, &sky) in sky.iter().enumerate() {
             let radiance = terms.seen_radiance(i, sun, albedo, ambient, sky, air);
-            counts[srgb_code(radiance) as usize] += 1;
+            partial[i & 3][srgb_code(radiance) as usize] += 1;
+        }
+        for (code, count) in counts.iter_mut().enumerate() {
+            *count = partial.iter().map(|h| h[code]).sum();
         }
         let target = &self.target[channel];
         // Both histograms are over the same 256 codes and the counts sum to the pixel count.

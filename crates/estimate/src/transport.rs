@@ -40,6 +40,7 @@
 //!   ([`crate::Comparison`]), a JPEG by 4 x 4 block means, which keep 0.6 to 0.9 codes rms of
 //!   the compression (worst errors 3.0, 3.8 and 1.4 % on the same cases).
 
+use rayon::prelude::*;
 use std::sync::LazyLock;
 
 use cloudfit_histogram::ChannelHistogram;
@@ -350,25 +351,36 @@ impl TransportObjective {
         let sun = self.sun_color[channel] as f32;
         let (albedo, ambient) = (albedo as f32, ambient as f32);
         let air = (-air_extinction * self.air_distance).exp() as f32;
+        let n = sky.len().max(1) as f64;
+        let mut cdf = [0.0f64; 255];
+        if self.hard {
+            // Integer counts in four interleaved histograms: consecutive pixels often fall in
+            // the same bin, and one histogram would make each count wait for the previous one.
+            let mut counts = [[0u32; 256]; 4];
+            for (i, &sky) in sky.iter().enumerate() {
+                let linear = terms.seen_radiance(i, sun, albedo, ambient, sky * sky_scale, air);
+                counts[i & 3][usize::from(cloudfit_histogram::srgb_code(linear))] += 1;
+            }
+            let mut cumulative = 0u64;
+            for (code, c) in cdf.iter_mut().enumerate() {
+                cumulative += counts.iter().map(|h| u64::from(h[code])).sum::<u64>();
+                *c = cumulative as f64 / n;
+            }
+            return cdf;
+        }
         scratch.clear();
         scratch.resize(257, 0.0);
         for (i, &sky) in sky.iter().enumerate() {
             let sky = sky * sky_scale;
             let linear = terms.seen_radiance(i, sun, albedo, ambient, sky, air);
-            if self.hard {
-                scratch[usize::from(cloudfit_histogram::srgb_code(linear))] += 1.0;
-            } else {
-                let x = encode_continuous(linear);
-                let low = (x as usize).min(255);
-                let frac = x - low as f32;
-                scratch[low] += 1.0 - frac;
-                scratch[low + 1] += frac;
-            }
+            let x = encode_continuous(linear);
+            let low = (x as usize).min(255);
+            let frac = x - low as f32;
+            scratch[low] += 1.0 - frac;
+            scratch[low + 1] += frac;
         }
         // Mass past 255 stays at 255 (the clip).
         scratch[255] += scratch[256];
-        let n = sky.len().max(1) as f64;
-        let mut cdf = [0.0f64; 255];
         let mut cumulative = 0.0f64;
         for (c, &count) in cdf.iter_mut().zip(scratch.iter()) {
             cumulative += f64::from(count);
@@ -456,12 +468,20 @@ impl TransportObjective {
     }
 
     /// The summed distance of all channels, each at its best air extinction, and those airs.
+    ///
+    /// The channels are searched in parallel (each on its own; the sum is taken in channel
+    /// order, so the result does not depend on the threads).
     pub fn evaluate(&self, terms: &CloudTerms, albedo: f64, ambient: f64) -> (f64, [f64; 3]) {
-        let mut scratch = Vec::with_capacity(257);
+        let per_channel: Vec<(f64, f64)> = (0..3usize)
+            .into_par_iter()
+            .map(|channel| {
+                let mut scratch = Vec::with_capacity(257);
+                self.best_air(terms, albedo, ambient, channel, &mut scratch)
+            })
+            .collect();
         let mut total = 0.0;
         let mut airs = [0.0; 3];
-        for (channel, air) in airs.iter_mut().enumerate() {
-            let (a, d) = self.best_air(terms, albedo, ambient, channel, &mut scratch);
+        for (air, (a, d)) in airs.iter_mut().zip(per_channel) {
             *air = a;
             total += d;
         }
