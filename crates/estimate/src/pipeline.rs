@@ -446,7 +446,7 @@ pub fn run_estimate(
         },
         &job.precompute,
     )?;
-    let image = full_stage.render(&sun_depth, &result.params, &RenderConfig::default())?;
+    let image = full_stage.render(&sun_depth, &result.params, &job.precompute.render)?;
     timings.final_render = t.elapsed().as_secs_f64();
     // The pixel fit saw only its pixels: report eq. 5 of the final render against the photo,
     // each over its own cloud pixels.

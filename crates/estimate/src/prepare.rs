@@ -22,6 +22,8 @@ pub struct PrecomputeConfig {
     pub sun: SunDepthConfig,
     /// The view samples of the search.
     pub view: ViewConfig,
+    /// The estimate's final full-quality render.
+    pub render: RenderConfig,
 }
 
 impl Default for PrecomputeConfig {
@@ -31,6 +33,7 @@ impl Default for PrecomputeConfig {
             occupancy_block: 8,
             sun: SunDepthConfig::default(),
             view: ViewConfig { step: 0.125 },
+            render: RenderConfig::default(),
         }
     }
 }
