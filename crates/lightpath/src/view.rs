@@ -70,81 +70,101 @@ impl ViewSamples {
         let grid = medium.grid();
         let step = config.step.max(1e-3) * grid.voxel_size().min_element();
         let (width, height) = (camera.width(), camera.height());
-        // Rows in parallel; each row's samples are gathered in pixel order, so the result does not
-        // depend on the number of threads.
-        let rows: Vec<RowSamples> = (0..height)
+        let march_pixel = |x: usize, y: usize, chunk: &mut ChunkSamples| {
+            let direction = camera.ray_direction(x, y);
+            let first = chunk.mass.len();
+            let mut depth = 0.0f64;
+            // Consecutive segments share an end point: look its sun depth up once.
+            let mut last_end: Option<(f64, f64)> = None;
+            medium.march(
+                camera.position(),
+                direction,
+                0.0,
+                f64::INFINITY,
+                step,
+                |segment| {
+                    let t_end = segment.t_start + segment.length;
+                    if segment.mass <= 0.0 {
+                        last_end = None;
+                        return;
+                    }
+                    let sun_start = match last_end {
+                        Some((t, depth)) if t == segment.t_start => depth,
+                        _ => sun.at_refined(grid, segment.start),
+                    };
+                    let sun_end = sun.at_refined(grid, segment.end);
+                    last_end = Some((t_end, sun_end));
+                    depth += segment.mass;
+                    chunk.mass.push(segment.mass as f32);
+                    chunk.sun_start.push(sun_start as f32);
+                    chunk.sun_end.push(sun_end as f32);
+                },
+            );
+            if depth > CLOUD_DEPTH_THRESHOLD {
+                chunk.pixels.push((y * width + x) as u32);
+                chunk.view_depth.push(depth);
+                chunk.counts.push((chunk.mass.len() - first) as u32);
+            } else {
+                chunk.mass.truncate(first);
+                chunk.sun_start.truncate(first);
+                chunk.sun_end.truncate(first);
+            }
+        };
+        // Square tiles in parallel: the rays of a tile stay close together, so their sun-depth
+        // lookups find the lattice in cache. The pixels are put back in row-major order after,
+        // so the result does not depend on the tiling or the threads.
+        let tiles_x = width.div_ceil(VIEW_TILE);
+        let tiles_y = height.div_ceil(VIEW_TILE);
+        let chunks: Vec<ChunkSamples> = (0..tiles_x * tiles_y)
             .into_par_iter()
-            .map(|y| {
-                let mut row = RowSamples::default();
-                for x in 0..width {
-                    let direction = camera.ray_direction(x, y);
-                    let first = row.mass.len();
-                    let mut depth = 0.0f64;
-                    // Consecutive segments share an end point: look its sun depth up once.
-                    let mut last_end: Option<(f64, f64)> = None;
-                    medium.march(
-                        camera.position(),
-                        direction,
-                        0.0,
-                        f64::INFINITY,
-                        step,
-                        |segment| {
-                            let t_end = segment.t_start + segment.length;
-                            if segment.mass <= 0.0 {
-                                last_end = None;
-                                return;
-                            }
-                            let sun_start = match last_end {
-                                Some((t, depth)) if t == segment.t_start => depth,
-                                _ => sun.at_refined(grid, segment.start),
-                            };
-                            let sun_end = sun.at_refined(grid, segment.end);
-                            last_end = Some((t_end, sun_end));
-                            depth += segment.mass;
-                            row.mass.push(segment.mass as f32);
-                            row.sun_start.push(sun_start as f32);
-                            row.sun_end.push(sun_end as f32);
-                        },
-                    );
-                    if depth > CLOUD_DEPTH_THRESHOLD {
-                        row.pixels.push((y * width + x) as u32);
-                        row.view_depth.push(depth);
-                        row.counts.push((row.mass.len() - first) as u32);
-                    } else {
-                        row.mass.truncate(first);
-                        row.sun_start.truncate(first);
-                        row.sun_end.truncate(first);
+            .map(|tile| {
+                let (x0, y0) = ((tile % tiles_x) * VIEW_TILE, (tile / tiles_x) * VIEW_TILE);
+                let mut chunk = ChunkSamples::default();
+                for y in y0..(y0 + VIEW_TILE).min(height) {
+                    for x in x0..(x0 + VIEW_TILE).min(width) {
+                        march_pixel(x, y, &mut chunk);
                     }
                 }
-                row
+                chunk
             })
             .collect();
-        let total: usize = rows.iter().map(|r| r.mass.len()).sum();
+        let total: usize = chunks.iter().map(|r| r.mass.len()).sum();
         if total > u32::MAX as usize {
             return Err(LightpathError::TooLarge(format!(
                 "{total} samples; raise the view step"
             )));
         }
+        // (pixel, chunk, index in the chunk, first sample in the chunk), in row-major order.
+        let mut order: Vec<(u32, usize, usize, usize)> = Vec::new();
+        for (chunk_idx, chunk) in chunks.iter().enumerate() {
+            let mut first = 0usize;
+            for (idx, (&pixel, &count)) in chunk.pixels.iter().zip(&chunk.counts).enumerate() {
+                order.push((pixel, chunk_idx, idx, first));
+                first += count as usize;
+            }
+        }
+        order.sort_unstable_by_key(|entry| entry.0);
         let mut samples = Self {
             width,
             height,
             ..Self::default()
         };
+        samples.offsets.reserve_exact(order.len() + 1);
         samples.offsets.push(0);
         samples.mass.reserve_exact(total);
         samples.sun_start.reserve_exact(total);
         samples.sun_end.reserve_exact(total);
-        for row in rows {
-            samples.cloud_pixels.extend_from_slice(&row.pixels);
-            samples.view_depth.extend_from_slice(&row.view_depth);
-            samples.mass.extend_from_slice(&row.mass);
-            samples.sun_start.extend_from_slice(&row.sun_start);
-            samples.sun_end.extend_from_slice(&row.sun_end);
-            let mut offset = *samples.offsets.last().unwrap_or(&0);
-            for count in row.counts {
-                offset += count;
-                samples.offsets.push(offset);
-            }
+        for (pixel, chunk_idx, idx, first) in order {
+            let chunk = &chunks[chunk_idx];
+            let range = first..first + chunk.counts[idx] as usize;
+            samples.cloud_pixels.push(pixel);
+            samples.view_depth.push(chunk.view_depth[idx]);
+            samples.mass.extend_from_slice(&chunk.mass[range.clone()]);
+            samples
+                .sun_start
+                .extend_from_slice(&chunk.sun_start[range.clone()]);
+            samples.sun_end.extend_from_slice(&chunk.sun_end[range]);
+            samples.offsets.push(samples.mass.len() as u32);
         }
         Ok(samples)
     }
@@ -217,8 +237,12 @@ impl ViewSamples {
     }
 }
 
+/// Side of the square pixel tiles [`ViewSamples::new`] hands to its threads.
+const VIEW_TILE: usize = 16;
+
+/// The samples of some pixels, gathered by one thread.
 #[derive(Default)]
-struct RowSamples {
+struct ChunkSamples {
     pixels: Vec<u32>,
     view_depth: Vec<f64>,
     counts: Vec<u32>,
