@@ -150,80 +150,103 @@ pub(crate) fn march_interval(
 /// The exact density depth `integral_0^length rho(origin + s * direction) ds` of the trilinear
 /// density along a straight line (unit `direction`).
 ///
-/// Between the points where the line crosses a plane of voxel centres or a face of the grid's
-/// box, the trilinear density is a cubic polynomial of `s`; two-point Gauss-Legendre is exact
-/// for cubics, so integrating each such piece with it is exact up to rounding.
+/// The line is clipped to the grid's box (outside it the density is 0), then walked cell by cell
+/// of the lattice of voxel centres. Inside one such cell the trilinear density is one cubic
+/// polynomial of `s`; two-point Gauss-Legendre is exact for cubics, so integrating each piece
+/// with it, both nodes evaluated from the cell's eight corners, is exact up to rounding.
 pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, length: f64) -> f64 {
-    if length <= 0.0 {
+    if !(length > 0.0) {
         return 0.0;
     }
-    // A piece of at most four voxels crosses at most 15 centre planes and 2 faces per axis,
-    // which the fixed breakpoint buffer below holds; longer lines go piece by piece.
-    let piece = 4.0 * grid.voxel_size().min_element();
-    if length > piece {
-        let n_pieces = (length / piece).ceil();
-        let piece = length / n_pieces;
-        return (0..n_pieces as usize)
-            .map(|i| {
-                line_density_depth(
-                    grid,
-                    origin + direction * (piece * i as f64),
-                    direction,
-                    piece,
-                )
-            })
-            .sum();
-    }
-    let start = grid.grid_from_world(origin);
-    let slope = direction / grid.voxel_size();
     let dims = grid.dims();
-    // Breakpoints: crossings of centre planes (half-integers) and box faces (integers 0 and n).
-    let mut breaks = [0.0f64; 64];
-    let mut n_breaks = 0;
-    breaks[n_breaks] = 0.0;
-    n_breaks += 1;
+    // Coordinates in which the voxel centres sit at integers: cell (i, j, k) spans [i, i + 1]
+    // on each axis, and the grid's box is [-0.5, n - 0.5].
+    let start = grid.grid_from_world(origin) - DVec3::splat(0.5);
+    let slope = direction / grid.voxel_size();
+    let (mut s_min, mut s_max) = (0.0f64, length);
     for axis in 0..3 {
-        let (g0, d) = (start[axis], slope[axis]);
+        let (c, d) = (start[axis], slope[axis]);
+        let (lo, hi) = (-0.5, dims[axis] as f64 - 0.5);
         if d == 0.0 {
+            if !(lo..=hi).contains(&c) {
+                return 0.0;
+            }
             continue;
         }
-        let g1 = g0 + d * length;
-        let (lo, hi) = if g0 < g1 { (g0, g1) } else { (g1, g0) };
-        let lo = lo.max(0.0);
-        let hi = hi.min(dims[axis] as f64);
-        // Half-integer centre planes and the two faces inside (lo, hi).
-        let mut plane = (lo - 0.5).floor() + 0.5;
-        while plane < hi && n_breaks < breaks.len() - 2 {
-            if plane > lo {
-                breaks[n_breaks] = (plane - g0) / d;
-                n_breaks += 1;
-            }
-            plane += 1.0;
-        }
-        for face in [0.0, dims[axis] as f64] {
-            let s = (face - g0) / d;
-            if s > 0.0 && s < length && n_breaks < breaks.len() - 1 {
-                breaks[n_breaks] = s;
-                n_breaks += 1;
-            }
+        let (a, b) = ((lo - c) / d, (hi - c) / d);
+        s_min = s_min.max(a.min(b));
+        s_max = s_max.min(a.max(b));
+    }
+    if !(s_max > s_min) {
+        return 0.0;
+    }
+    let entry = start + slope * s_min;
+    let mut cell = [0isize; 3];
+    let mut next = [f64::INFINITY; 3];
+    let mut inverse = [0.0f64; 3];
+    for axis in 0..3 {
+        let c = entry[axis].clamp(-0.5, dims[axis] as f64 - 0.5);
+        cell[axis] = c.floor() as isize;
+        let d = slope[axis];
+        // A slope too small to invert never leaves its cell along this axis.
+        if d != 0.0 && (1.0 / d).is_finite() {
+            inverse[axis] = 1.0 / d;
+            let boundary = if d > 0.0 {
+                cell[axis] as f64 + 1.0
+            } else {
+                cell[axis] as f64
+            };
+            next[axis] = (boundary - start[axis]) * inverse[axis];
         }
     }
-    breaks[n_breaks] = length;
-    n_breaks += 1;
-    let breaks = &mut breaks[..n_breaks];
-    breaks.sort_unstable_by(f64::total_cmp);
-    let density = |s: f64| f64::from(grid.sample_grid(start + slope * s));
-    // Two-point Gauss-Legendre nodes on [-1, 1]: exact for cubics, like Simpson's rule, with
-    // one sample fewer, and both strictly inside the piece (a face's jump is seen from inside).
     let node = 0.5 / 3f64.sqrt();
-    let mut depth = 0.0;
-    for pair in breaks.windows(2) {
-        let (a, b) = (pair[0], pair[1]);
-        if b - a <= 0.0 {
-            continue;
+    let mut s = s_min;
+    let mut depth = 0.0f64;
+    loop {
+        let axis = if next[0] <= next[1] && next[0] <= next[2] {
+            0
+        } else if next[1] <= next[2] {
+            1
+        } else {
+            2
+        };
+        let end = next[axis].min(s_max);
+        if end > s {
+            let corners = grid.cell_corners(cell).map(f64::from);
+            let base = DVec3::new(cell[0] as f64, cell[1] as f64, cell[2] as f64);
+            let (mid, piece) = (0.5 * (s + end), end - s);
+            let mut sum = 0.0;
+            for at in [mid - node * piece, mid + node * piece] {
+                let f = (start + slope * at - base).clamp(DVec3::ZERO, DVec3::ONE);
+                sum += trilinear(&corners, f);
+            }
+            depth += 0.5 * piece * sum;
         }
-        let (mid, length) = (0.5 * (a + b), b - a);
-        depth += 0.5 * length * (density(mid - node * length) + density(mid + node * length));
+        if !(end < s_max) {
+            break;
+        }
+        s = end;
+        if inverse[axis] > 0.0 {
+            cell[axis] += 1;
+            next[axis] = (cell[axis] as f64 + 1.0 - start[axis]) * inverse[axis];
+        } else {
+            cell[axis] -= 1;
+            next[axis] = (cell[axis] as f64 - start[axis]) * inverse[axis];
+        }
     }
     depth
+}
+
+/// The trilinear polynomial of a cell's corners (indexed as [`DensityGrid::cell_corners`]) at
+/// the fractional position `f` inside it, in the order [`DensityGrid::sample_grid`] uses.
+#[inline]
+fn trilinear(corners: &[f64; 8], f: DVec3) -> f64 {
+    let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
+    let c00 = lerp(corners[0], corners[4], f.x);
+    let c10 = lerp(corners[2], corners[6], f.x);
+    let c01 = lerp(corners[1], corners[5], f.x);
+    let c11 = lerp(corners[3], corners[7], f.x);
+    let c0 = lerp(c00, c10, f.y);
+    let c1 = lerp(c01, c11, f.y);
+    lerp(c0, c1, f.z)
 }

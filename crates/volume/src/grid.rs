@@ -262,6 +262,55 @@ impl DensityGrid {
         lerp(c0, c1, f.z) as f32
     }
 
+    /// The densities at the eight voxel centres `(i0 + di, j0 + dj, k0 + dk)` for `di, dj, dk` in
+    /// `{0, 1}`, indexed `di * 4 + dj * 2 + dk`; 0 for a centre outside the grid. Between these
+    /// centres [`DensityGrid::sample_grid`] is one trilinear polynomial, which a caller that
+    /// samples the same cell several times can evaluate from them directly.
+    #[inline]
+    pub fn cell_corners(&self, base: [isize; 3]) -> [f32; 8] {
+        let [nx, ny, nz] = self.dims;
+        let [i0, j0, k0] = base;
+        if i0 >= 0
+            && j0 >= 0
+            && k0 >= 0
+            && ((i0 + 1) as usize) < nx
+            && ((j0 + 1) as usize) < ny
+            && ((k0 + 1) as usize) < nz
+        {
+            let first = (i0 as usize * ny + j0 as usize) * nz + k0 as usize;
+            let (sx, sy) = (ny * nz, nz);
+            let cell = &self.data[first..=first + sx + sy + 1];
+            return [
+                cell[0],
+                cell[1],
+                cell[sy],
+                cell[sy + 1],
+                cell[sx],
+                cell[sx + 1],
+                cell[sx + sy],
+                cell[sx + sy + 1],
+            ];
+        }
+        let mut corners = [0.0f32; 8];
+        for (idx, corner) in corners.iter_mut().enumerate() {
+            let (i, j, k) = (
+                i0 + (idx >> 2) as isize,
+                j0 + ((idx >> 1) & 1) as isize,
+                k0 + (idx & 1) as isize,
+            );
+            if i >= 0
+                && j >= 0
+                && k >= 0
+                && (i as usize) < nx
+                && (j as usize) < ny
+                && (k as usize) < nz
+            {
+                *corner = self.data[(i as usize * ny + j as usize) * nz + k as usize];
+            }
+        }
+        corners
+    }
+
     /// The smallest voxel box holding every voxel of non-zero density, or `None` for an empty grid.
     pub fn nonempty_voxels(&self) -> Option<VoxelBox> {
         let [nx, ny, nz] = self.dims;
