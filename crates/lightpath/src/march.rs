@@ -155,7 +155,7 @@ pub(crate) fn march_interval(
 /// polynomial of `s`; two-point Gauss-Legendre is exact for cubics, so integrating each piece
 /// with it, both nodes evaluated from the cell's eight corners, is exact up to rounding.
 pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, length: f64) -> f64 {
-    if !(length > 0.0) {
+    if length.is_nan() || length <= 0.0 {
         return 0.0;
     }
     let dims = grid.dims();
@@ -177,7 +177,7 @@ pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, l
         s_min = s_min.max(a.min(b));
         s_max = s_max.min(a.max(b));
     }
-    if !(s_max > s_min) {
+    if s_min.is_nan() || s_max.is_nan() || s_max <= s_min {
         return 0.0;
     }
     let entry = start + slope * s_min;
@@ -222,7 +222,8 @@ pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, l
             }
             depth += 0.5 * piece * sum;
         }
-        if !(end < s_max) {
+        // `end` is never NaN: `min` drops a NaN operand and s_max is a number.
+        if end >= s_max {
             break;
         }
         s = end;
