@@ -294,7 +294,7 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
 /// The configurations `cargo xtask bench` measures, each a change to the default estimate of
 /// the bench's case (`input`: the case as written; `hidden`: its scene without the sun's
 /// direction; `padded`: its volume in a grid twice as large on each axis, empty around it).
-const BENCH_CONFIGS: [&str; 17] = [
+const BENCH_CONFIGS: [&str; 18] = [
     "pixels (default)",
     "pixels, fit view step 0.125",
     "pixels, fit view step 0.5",
@@ -307,6 +307,7 @@ const BENCH_CONFIGS: [&str; 17] = [
     "histograms, view step 0.25",
     "histograms, refine on 12k pixels",
     "histograms, one refinement start",
+    "histograms, GA on 4k pixels",
     "histograms, no early ray exit",
     "histograms, no extinction panels",
     "histograms, padded 2x",

@@ -430,22 +430,29 @@ pub fn run_estimate(
     timings.ga = result.ga_seconds;
     timings.refine = result.refine_seconds;
 
-    // Final render at the photo's full size.
+    // Final render at the photo's full size (with the working stage when that is the size: its
+    // sky is then the full one too, and building a stage copies the grid).
     let t = Instant::now();
-    let full_stage = Stage::new(
-        &scene,
-        full_w,
-        full_h,
-        match full_sky {
-            Some(radiance) => Sky::Image {
-                width: full_w,
-                height: full_h,
-                radiance,
+    let resized_stage;
+    let full_stage = if (full_w, full_h) == (w, h) {
+        &stage
+    } else {
+        resized_stage = Stage::new(
+            &scene,
+            full_w,
+            full_h,
+            match full_sky {
+                Some(radiance) => Sky::Image {
+                    width: full_w,
+                    height: full_h,
+                    radiance,
+                },
+                None => scene.sky.to_sky().unwrap_or(Sky::Constant([0.0; 3])),
             },
-            None => scene.sky.to_sky().unwrap_or(Sky::Constant([0.0; 3])),
-        },
-        &job.precompute,
-    )?;
+            &job.precompute,
+        )?;
+        &resized_stage
+    };
     let image = full_stage.render(&sun_depth, &result.params, &job.precompute.render)?;
     timings.final_render = t.elapsed().as_secs_f64();
     // The pixel fit saw only its pixels: report eq. 5 of the final render against the photo,
