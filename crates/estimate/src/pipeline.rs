@@ -496,7 +496,7 @@ pub fn run_estimate(
         job,
         &photo,
         &full_mask,
-        &full_stage,
+        full_stage,
         &image,
         &result,
         estimated_sun,
