@@ -3,7 +3,7 @@
 use cloudfit_lightpath::ViewSamples;
 use rayon::prelude::*;
 
-use crate::{attenuated_mass, sun_segment};
+use crate::attenuated_mass;
 
 /// Stop summing a ray's single scattering once its view transmittance at the current extinction
 /// falls below this. What is left out is at most `EARLY_EXIT_TRANSMITTANCE / extinction` of
@@ -309,6 +309,14 @@ impl<'a> Evaluator<'a> {
 }
 
 /// `integral rho e^(-kappa tau) e^(-kappa tau_s) dt` of one cloud pixel from its samples.
+///
+/// The same integral per segment as [`crate::sun_segment`], written from the optical depths
+/// (view plus sun) at the segment's two ends, `x0` and `x1`: `mass (e^(-kappa x0) - e^(-kappa x1))
+/// / (kappa (x1 - x0))`. Where one segment ends at the next one's start (a shared end, so the same
+/// stored sun depth), the next segment's first exponential is this one's second: one `exp` per
+/// sample instead of an `exp` and an `exp_m1`. Where the exponent changes by less than 1e-4 the
+/// difference quotient would cancel, and its series to the cube is used instead (error below
+/// 1e-17 relative).
 #[inline]
 fn sun_term(samples: &ViewSamples, cloud_idx: usize, extinction: f64, early_exit: bool) -> f64 {
     let (mass, sun_start, sun_end) = samples.samples(cloud_idx);
@@ -320,16 +328,25 @@ fn sun_term(samples: &ViewSamples, cloud_idx: usize, extinction: f64, early_exit
     };
     let mut view_depth = 0.0f64;
     let mut sum = 0.0f64;
+    // The previous segment's end: its sun depth and e^(-kappa x1).
+    let mut previous_end: Option<(f32, f64)> = None;
     for i in 0..mass.len() {
         let w = f64::from(mass[i]);
-        sum += sun_segment(
-            extinction,
-            view_depth,
-            w,
-            f64::from(sun_start[i]),
-            f64::from(sun_end[i]),
-        );
+        let start_exponent = extinction * (view_depth + f64::from(sun_start[i]));
+        let start_weight = match previous_end {
+            Some((sun, weight)) if sun == sun_start[i] => weight,
+            _ => (-start_exponent).exp(),
+        };
         view_depth += w;
+        let end_exponent = extinction * (view_depth + f64::from(sun_end[i]));
+        let end_weight = (-end_exponent).exp();
+        let change = end_exponent - start_exponent;
+        sum += if change.abs() > 1e-4 {
+            w * (start_weight - end_weight) / change
+        } else {
+            w * start_weight * (1.0 - change * (0.5 - change * (1.0 / 6.0 - change / 24.0)))
+        };
+        previous_end = Some((sun_end[i], end_weight));
         if view_depth > depth_limit {
             break;
         }
