@@ -34,7 +34,8 @@ impl<'a> Medium<'a> {
         Self {
             grid,
             occupancy,
-            bounds: grid.nonempty_bounds(),
+            // The occupancy found the bounds once when it was built; without it, scan.
+            bounds: occupancy.map_or_else(|| grid.nonempty_bounds(), Occupancy::nonempty_bounds),
         }
     }
 

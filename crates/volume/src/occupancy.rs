@@ -2,7 +2,7 @@
 
 use glam::DVec3;
 
-use crate::DensityGrid;
+use crate::{Aabb, DensityGrid};
 
 /// Maximum density over blocks of `block x block x block` voxels (macrocells).
 ///
@@ -17,6 +17,9 @@ pub struct Occupancy {
     max_density: Vec<f32>,
     origin: DVec3,
     block_size: DVec3,
+    /// The grid's [`DensityGrid::nonempty_bounds`], found once here so that every march over the
+    /// grid need not scan it again.
+    nonempty: Option<Aabb>,
 }
 
 impl Occupancy {
@@ -57,7 +60,13 @@ impl Occupancy {
             max_density,
             origin: grid.origin(),
             block_size: grid.voxel_size() * block as f64,
+            nonempty: grid.nonempty_bounds(),
         }
+    }
+
+    /// The [`DensityGrid::nonempty_bounds`] of the grid this occupancy was built from.
+    pub fn nonempty_bounds(&self) -> Option<Aabb> {
+        self.nonempty
     }
 
     /// Voxels per block edge.
