@@ -42,11 +42,18 @@ impl DensityGrid {
                 dims[2]
             )));
         }
-        if let Some((index, &value)) = data
-            .iter()
+        // Chunk by chunk without an early exit inside a chunk, so that the check vectorises;
+        // only a failing chunk is searched for its first bad value.
+        let good = |v: &f32| v.is_finite() & (*v >= 0.0);
+        let first_bad = data
+            .chunks(4096)
             .enumerate()
-            .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
-        {
+            .find(|(_, chunk)| !chunk.iter().fold(true, |ok, v| ok & good(v)))
+            .and_then(|(chunk_idx, chunk)| {
+                let offset = chunk.iter().position(|v| !good(v))?;
+                Some((chunk_idx * 4096 + offset, &chunk[offset]))
+            });
+        if let Some((index, &value)) = first_bad {
             let nz = dims[2];
             let ny = dims[1];
             return Err(VolumeError::BadDensity {
