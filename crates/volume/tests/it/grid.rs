@@ -158,6 +158,20 @@ fn new_refuses_wrong_lengths_zero_axes_and_bad_densities() {
         }
         other => panic!("expected BadDensity, got {other:?}"),
     }
+    // Several bad values past the first few thousand (the check goes by chunks): the first one
+    // is named.
+    let dims = [20, 30, 40];
+    let mut data = vec![0.25; 20 * 30 * 40];
+    data[(17 * 30 + 29) * 40 + 39] = -2.0;
+    data[(9 * 30 + 4) * 40 + 7] = f32::INFINITY; // voxel (9, 4, 7), index 10967
+    data[(9 * 30 + 4) * 40 + 8] = -1.0;
+    match DensityGrid::new(dims, data) {
+        Err(VolumeError::BadDensity { voxel, value }) => {
+            assert_eq!(voxel, [9, 4, 7]);
+            assert_eq!(value, f32::INFINITY);
+        }
+        other => panic!("expected BadDensity, got {other:?}"),
+    }
     for bad in [
         -1.0,
         f32::INFINITY,
