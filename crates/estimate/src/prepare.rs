@@ -39,10 +39,13 @@ impl Default for PrecomputeConfig {
 }
 
 /// A scene's cloud with its occupancy, its camera and its light: what every render needs.
+///
+/// It borrows the scene's density grid rather than copying it (a paper-scale grid padded to
+/// twice its size is 167 MB).
 #[derive(Debug)]
-pub struct Stage {
+pub struct Stage<'a> {
     /// The density grid.
-    pub grid: DensityGrid,
+    pub grid: &'a DensityGrid,
     /// Empty-space blocks of the grid (`None` when skipping is off).
     pub occupancy: Option<Occupancy>,
     /// The camera at the image's size.
@@ -55,13 +58,13 @@ pub struct Stage {
     pub air_distance: f64,
 }
 
-impl Stage {
+impl<'a> Stage<'a> {
     /// Builds the stage of `scene` for an image of `width x height` pixels under `sky`.
     ///
     /// # Errors
     /// [`EstimateError::Setup`] for an unusable camera.
     pub fn new(
-        scene: &Scene,
+        scene: &'a Scene,
         width: usize,
         height: usize,
         sky: Sky,
@@ -81,7 +84,7 @@ impl Stage {
             .skip_empty
             .then(|| Occupancy::new(&scene.volume, config.occupancy_block));
         Ok(Self {
-            grid: scene.volume.clone(),
+            grid: &scene.volume,
             occupancy,
             camera,
             sun_color: scene.sun.color,
@@ -92,7 +95,7 @@ impl Stage {
 
     /// The medium for marching.
     pub fn medium(&self) -> Medium<'_> {
-        Medium::new(&self.grid, self.occupancy.as_ref())
+        Medium::new(self.grid, self.occupancy.as_ref())
     }
 
     /// The sun density depth for `sun_direction`.
@@ -134,7 +137,7 @@ impl Stage {
     ) -> Result<ViewSamples, EstimateError> {
         let paths = ViewPaths::new(&self.medium(), &self.camera, pixels, config)
             .map_err(|e| EstimateError::Setup(e.to_string()))?;
-        Ok(paths.samples(&self.grid, sun_depth))
+        Ok(paths.samples(self.grid, sun_depth))
     }
 
     /// Which pixels see the cloud, row major (an early-stopping march, see

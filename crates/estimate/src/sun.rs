@@ -786,7 +786,7 @@ pub fn estimate_sun(
                         around: Option<f64>|
      -> Result<Fit, EstimateError> {
         let sun = stage.sun_depth(direction, lattice)?;
-        let samples = paths.samples(&stage.grid, &sun);
+        let samples = paths.samples(stage.grid, &sun);
         let evaluator = Evaluator::with_subset(&samples, kept.clone(), EvaluatorConfig::default());
         evaluated += 1;
         progress(evaluated, total_steps);
@@ -1097,7 +1097,7 @@ mod recovery {
         .unwrap()
     }
 
-    fn stage_of(case: &crate::SynthCase) -> Stage {
+    fn stage_of(case: &crate::SynthCase) -> Stage<'_> {
         let sky = case.scene.sky.to_sky().unwrap();
         let spec = &case.spec;
         Stage::new(
@@ -1139,7 +1139,7 @@ mod recovery {
         let sun = stage
             .sun_depth(spec.sun_direction, &SunDepthConfig::default())
             .unwrap();
-        let samples = paths.samples(&stage.grid, &sun);
+        let samples = paths.samples(stage.grid, &sun);
         let sky_image = stage.sky_image();
         let kept = paths.cloud_pixels();
         let (data, positions) = PixelData::grouped(
