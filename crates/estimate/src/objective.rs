@@ -2,7 +2,7 @@
 //! section 5): the part of the search that runs for every individual.
 
 use cloudfit_histogram::{ChannelHistogram, srgb_code};
-use cloudfit_integrator::CloudTerms;
+use cloudfit_integrator::{CloudTerms, seen_through_air};
 
 /// How the air extinction kappa_s of each channel is searched.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -105,7 +105,15 @@ impl Objective {
         air_extinction: f64,
     ) -> f64 {
         let mut counts = [0u32; 256];
-        self.channel_l1(terms, albedo, ambient, channel, air_extinction, &mut counts)
+        let mut cloud = Vec::new();
+        terms.cloud_radiances_into(
+            self.sun_color[channel] as f32,
+            albedo as f32,
+            ambient as f32,
+            &self.sky[channel],
+            &mut cloud,
+        );
+        self.channel_l1(&cloud, channel, air_extinction, &mut counts)
     }
 
     fn search_channel(
@@ -116,8 +124,16 @@ impl Objective {
         channel: usize,
     ) -> (f64, f64) {
         let mut counts = [0u32; 256];
-        let mut score =
-            |air: f64| self.channel_l1(terms, albedo, ambient, channel, air, &mut counts);
+        // The cloud's radiance does not depend on the air: compute it once for every try.
+        let mut cloud = Vec::new();
+        terms.cloud_radiances_into(
+            self.sun_color[channel] as f32,
+            albedo as f32,
+            ambient as f32,
+            &self.sky[channel],
+            &mut cloud,
+        );
+        let mut score = |air: f64| self.channel_l1(&cloud, channel, air, &mut counts);
         let mut best = (self.air.min, f64::NEG_INFINITY);
         for air in self.air.grid() {
             let s = score(air);
@@ -146,22 +162,18 @@ impl Objective {
     #[inline]
     fn channel_l1(
         &self,
-        terms: &CloudTerms,
-        albedo: f64,
-        ambient: f64,
+        cloud: &[f32],
         channel: usize,
         air_extinction: f64,
         counts: &mut [u32; 256],
     ) -> f64 {
-        let sun = self.sun_color[channel] as f32;
-        let (albedo, ambient) = (albedo as f32, ambient as f32);
         let air = (-air_extinction * self.air_distance).exp() as f32;
         let sky = &self.sky[channel];
         // Four interleaved histograms: consecutive pixels often fall in the same bin, and one
         // histogram would make each count wait for the previous one.
         let mut partial = [[0u32; 256]; 4];
-        for (i, &sky) in sky.iter().enumerate() {
-            let radiance = terms.seen_radiance(i, sun, albedo, ambient, sky, air);
+        for (i, (&sky, &cloud)) in sky.iter().zip(cloud).enumerate() {
+            let radiance = seen_through_air(cloud, sky, air);
             partial[i & 3][srgb_code(radiance) as usize] += 1;
         }
         for (code, count) in counts.iter_mut().enumerate() {

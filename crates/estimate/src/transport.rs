@@ -196,6 +196,19 @@ pub struct TransportObjective {
     pub blur: PhotoBlur,
 }
 
+/// The normalised cumulative histogram at codes 0..=254 of `n` pixels binned into four
+/// interleaved histograms.
+fn cumulative_of(counts: &[[u32; 256]; 4], n: usize) -> [f64; 255] {
+    let n = n.max(1) as f64;
+    let mut cdf = [0.0f64; 255];
+    let mut cumulative = 0u64;
+    for (code, c) in cdf.iter_mut().enumerate() {
+        cumulative += counts.iter().map(|h| u64::from(h[code])).sum::<u64>();
+        *c = cumulative as f64 / n;
+    }
+    cdf
+}
+
 /// How far, relatively, [`TransportObjective::fit_sky_level`] lets the sky's level move.
 pub const SKY_LEVEL_RANGE: f64 = 0.015;
 
@@ -361,12 +374,7 @@ impl TransportObjective {
                 let linear = terms.seen_radiance(i, sun, albedo, ambient, sky * sky_scale, air);
                 counts[i & 3][usize::from(cloudfit_histogram::srgb_code(linear))] += 1;
             }
-            let mut cumulative = 0u64;
-            for (code, c) in cdf.iter_mut().enumerate() {
-                cumulative += counts.iter().map(|h| u64::from(h[code])).sum::<u64>();
-                *c = cumulative as f64 / n;
-            }
-            return cdf;
+            return cumulative_of(&counts, sky.len());
         }
         scratch.clear();
         scratch.resize(257, 0.0);
@@ -387,6 +395,19 @@ impl TransportObjective {
             *c = cumulative / n;
         }
         cdf
+    }
+
+    /// [`TransportObjective::render_cdf`] with hard bins, the sky at its own level and the
+    /// cloud's radiance given per pixel (the same values, bin for bin).
+    fn cloud_cdf(&self, cloud: &[f32], channel: usize, air_extinction: f64) -> [f64; 255] {
+        let sky = &self.sky[channel];
+        let air = (-air_extinction * self.air_distance).exp() as f32;
+        let mut counts = [[0u32; 256]; 4];
+        for (i, (&sky, &cloud)) in sky.iter().zip(cloud).enumerate() {
+            let linear = cloudfit_integrator::seen_through_air(cloud, sky, air);
+            counts[i & 3][usize::from(cloudfit_histogram::srgb_code(linear))] += 1;
+        }
+        cumulative_of(&counts, sky.len())
     }
 
     /// The blur width (code values) that one channel's distance uses at the given parameters:
@@ -424,8 +445,25 @@ impl TransportObjective {
         channel: usize,
         scratch: &mut Vec<f32>,
     ) -> (f64, f64) {
+        // The cloud's radiance at the sky's own level does not depend on the air: compute it
+        // once for every try at that level.
+        let mut cloud = Vec::new();
+        terms.cloud_radiances_into(
+            self.sun_color[channel] as f32,
+            albedo as f32,
+            ambient as f32,
+            &self.sky[channel],
+            &mut cloud,
+        );
         let mut f = |air: f64, sky_scale: f64| {
-            self.channel_distance_scaled(terms, albedo, ambient, channel, air, sky_scale, scratch)
+            if sky_scale == 1.0 && self.hard {
+                let cdf = self.cloud_cdf(&cloud, channel, air);
+                self.blurred_channel_distance(&cdf, channel).0
+            } else {
+                self.channel_distance_scaled(
+                    terms, albedo, ambient, channel, air, sky_scale, scratch,
+                )
+            }
         };
         let step = 0.1;
         let n = (self.air_max / step).round() as usize;
@@ -561,6 +599,30 @@ mod tests {
         );
         objective.blur = blur;
         objective
+    }
+
+    #[test]
+    fn the_precomputed_cloud_bins_as_the_full_render_does() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let n = 3000;
+        let terms = CloudTerms {
+            extinction: 0.5,
+            sun: (0..n).map(|_| rng.random_range(0.0..2.0)).collect(),
+            ambient: (0..n).map(|_| rng.random_range(0.0..1.5)).collect(),
+            transmittance: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
+        };
+        let sky: Vec<f32> = (0..n).map(|_| rng.random_range(0.05..0.9)).collect();
+        let target = spread(1.0).1;
+        let objective =
+            TransportObjective::new(&target, [sky.clone(), sky.clone(), sky], [0.9; 3], 1.3, 2.0);
+        let mut cloud = Vec::new();
+        let mut scratch = Vec::new();
+        for air in [0.0, 0.37, 1.2, 2.0] {
+            terms.cloud_radiances_into(0.9, 0.6, 0.2, &objective.sky[1], &mut cloud);
+            let fast = objective.cloud_cdf(&cloud, 1, air);
+            let full = objective.render_cdf(&terms, 0.6, 0.2, 1, air, 1.0, &mut scratch);
+            assert_eq!(fast, full, "air {air}");
+        }
     }
 
     #[test]

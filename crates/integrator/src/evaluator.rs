@@ -40,15 +40,58 @@ impl CloudTerms {
         sky: f32,
         air_transmittance: f32,
     ) -> f32 {
-        let cloud = sun_color * (albedo * self.sun[idx] + ambient * self.ambient[idx])
-            + sky * self.transmittance[idx];
-        sky + (cloud - sky) * air_transmittance
+        seen_through_air(
+            self.cloud_radiance(idx, sun_color, albedo, ambient, sky),
+            sky,
+            air_transmittance,
+        )
+    }
+
+    /// The cloud's own radiance `I_c` of covered pixel `idx` for one channel (eq. 1, before the
+    /// air): what [`CloudTerms::seen_radiance`] passes through the air.
+    #[inline]
+    pub fn cloud_radiance(
+        &self,
+        idx: usize,
+        sun_color: f32,
+        albedo: f32,
+        ambient: f32,
+        sky: f32,
+    ) -> f32 {
+        sun_color * (albedo * self.sun[idx] + ambient * self.ambient[idx])
+            + sky * self.transmittance[idx]
+    }
+
+    /// [`CloudTerms::cloud_radiance`] of every covered pixel, in front of `sky` (one value per
+    /// pixel), into `out`: for a search that tries many air extinctions with the rest fixed and
+    /// then needs only [`seen_through_air`] per pixel and try.
+    pub fn cloud_radiances_into(
+        &self,
+        sun_color: f32,
+        albedo: f32,
+        ambient: f32,
+        sky: &[f32],
+        out: &mut Vec<f32>,
+    ) {
+        out.clear();
+        out.extend(
+            sky.iter()
+                .enumerate()
+                .map(|(idx, &sky)| self.cloud_radiance(idx, sun_color, albedo, ambient, sky)),
+        );
     }
 
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
         4 * (self.sun.len() + self.ambient.len() + self.transmittance.len())
     }
+}
+
+/// Eq. 4 in f32: the cloud radiance `cloud` seen through air of transmittance
+/// `air_transmittance` in front of `sky`, as [`CloudTerms::seen_radiance`] computes it.
+#[inline]
+pub fn seen_through_air(cloud: f32, sky: f32, air_transmittance: f32) -> f32 {
+    sky + (cloud - sky) * air_transmittance
 }
 
 /// Settings of the evaluator (each shortcut can be switched off to measure it).

@@ -52,7 +52,7 @@ mod segment;
 pub use error::IntegratorError;
 pub use evaluator::{
     CloudTerms, EARLY_EXIT_TRANSMITTANCE, Evaluator, EvaluatorConfig, PANEL_NODES, PANEL_RATIO,
-    TermPanel,
+    TermPanel, seen_through_air,
 };
 pub use params::Params;
 pub use render::{
