@@ -294,7 +294,7 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
 /// The configurations `cargo xtask bench` measures, each a change to the default estimate of
 /// the bench's case (`input`: the case as written; `hidden`: its scene without the sun's
 /// direction; `padded`: its volume in a grid twice as large on each axis, empty around it).
-const BENCH_CONFIGS: [&str; 18] = [
+const BENCH_CONFIGS: [&str; 19] = [
     "pixels (default)",
     "pixels, fit view step 0.125",
     "pixels, fit view step 0.5",
@@ -308,6 +308,7 @@ const BENCH_CONFIGS: [&str; 18] = [
     "histograms, refine on 12k pixels",
     "histograms, one refinement start",
     "histograms, GA on 4k pixels",
+    "histograms, GA on unmerged samples",
     "histograms, no early ray exit",
     "histograms, no extinction panels",
     "histograms, padded 2x",
@@ -454,6 +455,7 @@ fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
         "histograms, one refinement start" => job.search.refine_starts = 1,
         "histograms, no early ray exit" => job.search.evaluator.early_exit = false,
         "histograms, GA on 4k pixels" => job.search.ga_pixels = 4_000,
+        "histograms, GA on unmerged samples" => job.search.ga_sample_merge = 1,
         "histograms, no extinction panels" => job.search.evaluator.interpolate_extinction = false,
         "pixels, no early exit in the render" => job.precompute.render.exit_transmittance = 0.0,
         "histograms, --paper" => job.search = SearchConfig::paper(case.spec.seed),

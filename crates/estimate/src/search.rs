@@ -74,6 +74,9 @@ pub struct SearchConfig {
     pub ga_pixels: usize,
     /// Refine below the genes' grid after the genetic search.
     pub refine: bool,
+    /// With a refinement to follow, the genetic search sums every run of this many view samples
+    /// of a pixel as one ([`cloudfit_lightpath::ViewSamples::merged`]); 1 sums them all.
+    pub ga_sample_merge: usize,
     /// At most this many cloud pixels (a stratified subset) are compared in the refinement; 0
     /// compares all.
     pub refine_pixels: usize,
@@ -163,6 +166,7 @@ impl SearchConfig {
             ga_metric: Metric::EarthMover,
             refine_starts: 2,
             refine: true,
+            ga_sample_merge: 4,
             refine_pixels: 30_000,
             refine_evaluations: 200,
             visibility_threshold: None,
@@ -403,9 +407,18 @@ pub fn search(
         config.air,
         Metric::Similarity,
     );
-    let ga_evaluator = match &subset {
-        Some(s) => Evaluator::with_subset(samples, s.clone(), config.evaluator),
-        None => Evaluator::new(samples, config.evaluator),
+    // Before a refinement the genetic search only has to find the right basin: it may sum
+    // merged samples, as if marched at a coarser step.
+    let merge = if config.refine {
+        config.ga_sample_merge
+    } else {
+        1
+    };
+    let merged_samples = (merge > 1).then(|| samples.merged(subset.as_deref(), merge));
+    let ga_evaluator = match (&merged_samples, &subset) {
+        (Some(merged), _) => Evaluator::new(merged, config.evaluator),
+        (None, Some(s)) => Evaluator::with_subset(samples, s.clone(), config.evaluator),
+        (None, None) => Evaluator::new(samples, config.evaluator),
     };
     let mut ga_cache = TermCache::new(ga_evaluator);
     let mut history = Vec::new();

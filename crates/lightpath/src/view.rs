@@ -169,6 +169,43 @@ impl ViewSamples {
         Ok(samples)
     }
 
+    /// The samples of the cloud pixels numbered `pixels` (indices into
+    /// [`ViewSamples::cloud_pixels`], in that order; all of them when `None`), with every run of
+    /// `factor` consecutive samples of a pixel merged into one: masses summed, the sun depth
+    /// taken from the run's first start to its last end. Like marching at `factor` times the
+    /// step, for a fraction of the cost and no new march: what a coarse search needs before a
+    /// fine one. `factor` 0 or 1 copies the samples unmerged.
+    ///
+    /// # Panics
+    /// When a number in `pixels` is not a cloud pixel's.
+    pub fn merged(&self, pixels: Option<&[u32]>, factor: usize) -> ViewSamples {
+        let factor = factor.max(1);
+        let picked: Vec<usize> = match pixels {
+            Some(p) => p.iter().map(|&i| i as usize).collect(),
+            None => (0..self.cloud_pixels.len()).collect(),
+        };
+        let mut out = ViewSamples {
+            width: self.width,
+            height: self.height,
+            cloud_pixels: picked.iter().map(|&i| self.cloud_pixels[i]).collect(),
+            view_depth: picked.iter().map(|&i| self.view_depth[i]).collect(),
+            offsets: Vec::with_capacity(picked.len() + 1),
+            ..ViewSamples::default()
+        };
+        out.offsets.push(0);
+        for &idx in &picked {
+            let (mass, sun_start, sun_end) = self.samples(idx);
+            for run in (0..mass.len()).step_by(factor) {
+                let last = (run + factor).min(mass.len()) - 1;
+                out.mass.push(mass[run..=last].iter().sum());
+                out.sun_start.push(sun_start[run]);
+                out.sun_end.push(sun_end[last]);
+            }
+            out.offsets.push(out.mass.len() as u32);
+        }
+        out
+    }
+
     /// Image width in pixels.
     pub fn width(&self) -> usize {
         self.width
@@ -494,5 +531,30 @@ mod tests {
         assert_eq!(seen, samples.cloud_pixel_count());
         // The early-stopping march finds the same cloud pixels.
         assert_eq!(cloud_pixels(&medium, &camera, &config), full.cloud_mask());
+
+        // Merging: a chosen subset in its order, runs of 3 summed, the depths kept.
+        let chosen: Vec<u32> = (0..full.cloud_pixel_count() as u32)
+            .step_by(2)
+            .rev()
+            .collect();
+        let merged = full.merged(Some(&chosen), 3);
+        assert_eq!(merged.cloud_pixel_count(), chosen.len());
+        for (m, &c) in chosen.iter().enumerate() {
+            let c = c as usize;
+            assert_eq!(merged.cloud_pixels()[m], full.cloud_pixels()[c]);
+            assert_eq!(merged.view_depths()[m], full.view_depths()[c]);
+            let (mass, start, end) = full.samples(c);
+            let (merged_mass, merged_start, merged_end) = merged.samples(m);
+            assert_eq!(merged_mass.len(), mass.len().div_ceil(3));
+            for (run, chunk) in mass.chunks(3).enumerate() {
+                assert_eq!(merged_mass[run], chunk.iter().sum::<f32>());
+                assert_eq!(merged_start[run], start[3 * run]);
+                assert_eq!(merged_end[run], end[3 * run + chunk.len() - 1]);
+            }
+        }
+        let unmerged = full.merged(None, 1);
+        for c in 0..full.cloud_pixel_count() {
+            assert_eq!(unmerged.samples(c), full.samples(c));
+        }
     }
 }
