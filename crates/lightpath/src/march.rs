@@ -219,7 +219,7 @@ pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, l
             let mut sum = 0.0;
             for at in [mid - node * piece, mid + node * piece] {
                 let f = (start + slope * at - base).clamp(DVec3::ZERO, DVec3::ONE);
-                sum += trilinear(&corners, f);
+                sum += cloudfit_volume::trilinear(&corners, f);
             }
             depth += 0.5 * piece * sum;
         }
@@ -237,18 +237,4 @@ pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, l
         }
     }
     depth
-}
-
-/// The trilinear polynomial of a cell's corners (indexed as [`DensityGrid::cell_corners`]) at
-/// the fractional position `f` inside it, in the order [`DensityGrid::sample_grid`] uses.
-#[inline]
-fn trilinear(corners: &[f64; 8], f: DVec3) -> f64 {
-    let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
-    let c00 = lerp(corners[0], corners[4], f.x);
-    let c10 = lerp(corners[2], corners[6], f.x);
-    let c01 = lerp(corners[1], corners[5], f.x);
-    let c11 = lerp(corners[3], corners[7], f.x);
-    let c0 = lerp(c00, c10, f.y);
-    let c1 = lerp(c01, c11, f.y);
-    lerp(c0, c1, f.z)
 }

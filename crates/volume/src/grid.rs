@@ -226,47 +226,10 @@ impl DensityGrid {
         let c = grid - 0.5;
         let base = c.floor();
         let f = c - base;
-        let (i0, j0, k0) = (base.x as isize, base.y as isize, base.z as isize);
-        let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
-        // Interior: all eight corners inside the grid, read from one base index with no checks
-        // per corner (the same arithmetic as the general path below, so the same bits).
-        if i0 >= 0
-            && j0 >= 0
-            && k0 >= 0
-            && ((i0 + 1) as usize) < nx
-            && ((j0 + 1) as usize) < ny
-            && ((k0 + 1) as usize) < nz
-        {
-            let base = (i0 as usize * ny + j0 as usize) * nz + k0 as usize;
-            let (sx, sy) = (ny * nz, nz);
-            let cell = &self.data[base..=base + sx + sy + 1];
-            let at = |offset: usize| f64::from(cell[offset]);
-            let c00 = lerp(at(0), at(sx), f.x);
-            let c10 = lerp(at(sy), at(sx + sy), f.x);
-            let c01 = lerp(at(1), at(sx + 1), f.x);
-            let c11 = lerp(at(sy + 1), at(sx + sy + 1), f.x);
-            let c0 = lerp(c00, c10, f.y);
-            let c1 = lerp(c01, c11, f.y);
-            return lerp(c0, c1, f.z) as f32;
-        }
-        let fetch = |i: isize, j: isize, k: isize| -> f64 {
-            if i < 0 || j < 0 || k < 0 || i >= nx as isize || j >= ny as isize || k >= nz as isize {
-                0.0
-            } else {
-                f64::from(self.data[(i as usize * ny + j as usize) * nz + k as usize])
-            }
-        };
-        let c00 = lerp(fetch(i0, j0, k0), fetch(i0 + 1, j0, k0), f.x);
-        let c10 = lerp(fetch(i0, j0 + 1, k0), fetch(i0 + 1, j0 + 1, k0), f.x);
-        let c01 = lerp(fetch(i0, j0, k0 + 1), fetch(i0 + 1, j0, k0 + 1), f.x);
-        let c11 = lerp(
-            fetch(i0, j0 + 1, k0 + 1),
-            fetch(i0 + 1, j0 + 1, k0 + 1),
-            f.x,
-        );
-        let c0 = lerp(c00, c10, f.y);
-        let c1 = lerp(c01, c11, f.y);
-        lerp(c0, c1, f.z) as f32
+        let corners = self
+            .cell_corners([base.x as isize, base.y as isize, base.z as isize])
+            .map(f64::from);
+        trilinear(&corners, f) as f32
     }
 
     /// The densities at the eight voxel centres `(i0 + di, j0 + dj, k0 + dk)` for `di, dj, dk` in
@@ -388,6 +351,21 @@ impl DensityGrid {
             empty_fraction: empty as f64 / n,
         }
     }
+}
+
+/// The trilinear polynomial of a cell's eight corner values (indexed as
+/// [`DensityGrid::cell_corners`]) at the fractional position `f` in `[0, 1]^3` inside the cell:
+/// x first, then y, then z, the order [`DensityGrid::sample_grid`] uses.
+#[inline]
+pub fn trilinear(corners: &[f64; 8], f: DVec3) -> f64 {
+    let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
+    let c00 = lerp(corners[0], corners[4], f.x);
+    let c10 = lerp(corners[2], corners[6], f.x);
+    let c01 = lerp(corners[1], corners[5], f.x);
+    let c11 = lerp(corners[3], corners[7], f.x);
+    let c0 = lerp(c00, c10, f.y);
+    let c1 = lerp(c01, c11, f.y);
+    lerp(c0, c1, f.z)
 }
 
 /// A box of voxels, both corners included.

@@ -34,7 +34,7 @@ mod occupancy;
 
 pub use aabb::Aabb;
 pub use error::VolumeError;
-pub use grid::{DensityGrid, GridStats, MAX_VOXELS, VoxelBox, checked_voxel_count};
+pub use grid::{DensityGrid, GridStats, MAX_VOXELS, VoxelBox, checked_voxel_count, trilinear};
 pub use occupancy::Occupancy;
 mod io;
 pub mod npy;
