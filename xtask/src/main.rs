@@ -77,7 +77,7 @@ fn main() -> anyhow::Result<()> {
             };
             validate(flag("--quick"), value("--only").as_deref(), comparison)
         }
-        Some("bench") => bench(flag("--quick")),
+        Some("bench") => bench(flag("--quick"), value("--only").as_deref()),
         Some("bench-one") => bench_one(
             args.get(1).map(String::as_str).unwrap_or_default(),
             flag("--quick"),
@@ -105,7 +105,7 @@ fn main() -> anyhow::Result<()> {
             eprintln!(
                 "       cargo xtask validate [--quick] [--only mask|masksky|auto|jpeg|nosun] [--compare auto|pixels|histograms]"
             );
-            eprintln!("       cargo xtask bench [--quick]");
+            eprintln!("       cargo xtask bench [--quick] [--only TEXT]");
             bail!("unknown task")
         }
     }
@@ -294,7 +294,7 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
 /// The configurations `cargo xtask bench` measures, each a change to the default estimate of
 /// the bench's case (`input`: the case as written; `hidden`: its scene without the sun's
 /// direction; `padded`: its volume in a grid twice as large on each axis, empty around it).
-const BENCH_CONFIGS: [&str; 19] = [
+const BENCH_CONFIGS: [&str; 26] = [
     "pixels (default)",
     "pixels, fit view step 0.125",
     "pixels, fit view step 0.5",
@@ -307,6 +307,13 @@ const BENCH_CONFIGS: [&str; 19] = [
     "histograms, view step 0.25",
     "histograms, refine on 12k pixels",
     "histograms, one refinement start",
+    "histograms, coarse refine on 8k",
+    "histograms, refine tolerance 1e-5",
+    "histograms, air scan on every pixel",
+    "histograms, refine tolerance 1e-4",
+    "histograms, tolerance 1e-5, coarse on 8k",
+    "histograms, coarse refine on 4k",
+    "histograms, coarse on 8k, 4 starts",
     "histograms, GA on 4k pixels",
     "histograms, GA on unmerged samples",
     "histograms, no early ray exit",
@@ -318,7 +325,7 @@ const BENCH_CONFIGS: [&str; 19] = [
 
 /// Prepares the bench's inputs under `target/bench`, then runs every configuration in a process
 /// of its own (so that each one's peak memory is its own) and prints the table.
-fn bench(quick: bool) -> anyhow::Result<()> {
+fn bench(quick: bool, only: Option<&str>) -> anyhow::Result<()> {
     let work = bench_dir();
     let case = well_exposed_case(if quick { 2 } else { 11 }, !quick)?;
     write_synth_case(&case, &work.join("input"), false)?;
@@ -341,7 +348,10 @@ fn bench(quick: bool) -> anyhow::Result<()> {
         "render err"
     );
     let exe = std::env::current_exe()?;
-    for name in BENCH_CONFIGS {
+    for name in BENCH_CONFIGS
+        .iter()
+        .filter(|name| only.is_none_or(|text| name.contains(text)))
+    {
         let mut command = std::process::Command::new(&exe);
         command.arg("bench-one").arg(name);
         if quick {
@@ -453,6 +463,19 @@ fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
         "histograms, view step 0.25" => job.precompute.view.step = 0.25,
         "histograms, refine on 12k pixels" => job.search.refine_pixels = 12_000,
         "histograms, one refinement start" => job.search.refine_starts = 1,
+        "histograms, coarse refine on 8k" => job.search.refine_coarse_pixels = 8_000,
+        "histograms, refine tolerance 1e-5" => job.search.refine_tolerance = 1e-5,
+        "histograms, air scan on every pixel" => job.search.refine_air_scan_pixels = 0,
+        "histograms, refine tolerance 1e-4" => job.search.refine_tolerance = 1e-4,
+        "histograms, tolerance 1e-5, coarse on 8k" => {
+            job.search.refine_tolerance = 1e-5;
+            job.search.refine_coarse_pixels = 8_000;
+        }
+        "histograms, coarse refine on 4k" => job.search.refine_coarse_pixels = 4_000,
+        "histograms, coarse on 8k, 4 starts" => {
+            job.search.refine_coarse_pixels = 8_000;
+            job.search.refine_starts = 4;
+        }
         "histograms, no early ray exit" => job.search.evaluator.early_exit = false,
         "histograms, GA on 4k pixels" => job.search.ga_pixels = 4_000,
         "histograms, GA on unmerged samples" => job.search.ga_sample_merge = 1,

@@ -90,8 +90,22 @@ pub struct SearchConfig {
     /// Let the refinement adjust each channel's sky level within 1.5 % (set when the sky is
     /// read from the photo, whose 8-bit codes fix it only to within half a code).
     pub fit_sky_level: bool,
-    /// Largest number of objective evaluations of the refinement.
+    /// Largest number of objective evaluations of the refinement, per start and round.
     pub refine_evaluations: usize,
+    /// Coarse to fine: when the refinement would compare more cloud pixels than this, each start
+    /// is first refined on a stratified subset of this many, and only the best result is then
+    /// polished on all `refine_pixels`, from a smaller simplex; 0 refines every start on all of
+    /// them.
+    pub refine_coarse_pixels: usize,
+    /// Largest number of objective evaluations of the polish that follows a coarse refinement.
+    pub refine_polish_evaluations: usize,
+    /// The refinement's air search scans on a stratified subset of at least this many pixels
+    /// before its golden-section search on all of them
+    /// ([`crate::transport::TransportObjective::air_scan_pixels`]); 0 scans on every pixel.
+    pub refine_air_scan_pixels: usize,
+    /// The refinement's Nelder-Mead stops when its simplex is smaller than this, in each
+    /// parameter's range (1e-5 of a range 0..1 is 1e-5 in the parameter).
+    pub refine_tolerance: f64,
     /// Plain binary genes as in the paper (otherwise Gray coding, whose neighbouring values are
     /// one bit flip apart).
     pub paper_coding: bool,
@@ -169,6 +183,10 @@ impl SearchConfig {
             ga_sample_merge: 4,
             refine_pixels: 30_000,
             refine_evaluations: 200,
+            refine_coarse_pixels: 0,
+            refine_polish_evaluations: 120,
+            refine_tolerance: 1e-7,
+            refine_air_scan_pixels: crate::transport::AIR_SCAN_PIXELS,
             visibility_threshold: None,
             photo_cloud_pixels: None,
             fit_sky_level: false,
@@ -261,8 +279,13 @@ impl<'a> TermCache<'a> {
 /// ratio `r` = [`PANEL_RATIO`]: every Nelder-Mead step moves the extinction, and reading the sun
 /// term from a panel costs [`PANEL_NODES`] multiply-adds a pixel where summing its samples again
 /// costs hundreds of exponentials.
+///
+/// The panels hold the pixels of one subset: starts and rounds that compare the same pixels
+/// share them, and a refinement over other pixels empties the cache first.
 struct PanelCache {
     enabled: bool,
+    /// The subset the panels cover (`None`: every cloud pixel).
+    subset: Option<Vec<u32>>,
     panels: HashMap<i64, TermPanel>,
 }
 
@@ -270,7 +293,16 @@ impl PanelCache {
     fn new(enabled: bool) -> Self {
         Self {
             enabled,
+            subset: None,
             panels: HashMap::new(),
+        }
+    }
+
+    /// Keeps the panels if they cover `subset`, else empties the cache for it.
+    fn cover(&mut self, subset: &Option<Vec<u32>>) {
+        if &self.subset != subset {
+            self.subset.clone_from(subset);
+            self.panels.clear();
         }
     }
 
@@ -545,18 +577,46 @@ pub fn search(
                 starts.push(*candidate);
             }
         }
+        // Coarse to fine: the starts on a subset of the pixels, then the best on all of them.
+        let fine_pixels = if config.refine_pixels == 0 {
+            n_cloud
+        } else {
+            config.refine_pixels.min(n_cloud)
+        };
+        let coarse = config.refine_coarse_pixels > 0 && config.refine_coarse_pixels < fine_pixels;
+        let start_stage = RefineStage {
+            max_pixels: if coarse {
+                config.refine_coarse_pixels
+            } else {
+                config.refine_pixels
+            },
+            budget: config.refine_evaluations,
+            simplex_scale: 1.0,
+        };
+        let polish_stage = RefineStage {
+            max_pixels: config.refine_pixels,
+            budget: config.refine_polish_evaluations,
+            simplex_scale: POLISH_SIMPLEX_SCALE,
+        };
+        let total_steps = config.refine_evaluations * rounds * starts.len()
+            + if coarse {
+                config.refine_polish_evaluations * rounds
+            } else {
+                0
+            };
+        let mut start_panels = PanelCache::new(config.evaluator.interpolate_extinction);
         let mut winner: Option<Refined> = None;
-        // The best distance over every start so far, for the history.
+        // The best distance over every start so far, for the history (reset for the polish,
+        // whose distances are over other pixels).
         let mut best_distance = f64::INFINITY;
         let mut spent_total = 0usize;
-        for start_genes in starts {
-            let start_air = evaluate_full(start_genes, &mut full_cache).air_extinction;
-            let mut refined = Refined {
-                genes: start_genes,
-                air_extinction: start_air,
-                evaluations: 0,
-                distance: f64::INFINITY,
-            };
+        let mut run_stage = |stage: &RefineStage,
+                             mut refined: Refined,
+                             full_cache: &mut TermCache<'_>,
+                             panels: &mut PanelCache,
+                             best_distance: &mut f64,
+                             spent_total: usize|
+         -> Refined {
             for _ in 0..rounds {
                 let candidates = config.visibility_threshold.map(|threshold| {
                     let terms = full_cache.get(refined.genes[0]);
@@ -571,6 +631,7 @@ pub fn search(
                     )
                 });
                 let spent = spent_total + refined.evaluations;
+                let before = refined.evaluations;
                 refined = refine(
                     samples,
                     sky_per_cloud_pixel,
@@ -578,27 +639,46 @@ pub fn search(
                     sun_color,
                     air_distance,
                     config,
+                    stage,
                     refined.genes,
                     candidates.as_deref(),
+                    panels,
                     &mut |step, distance| {
-                        best_distance = best_distance.min(distance);
+                        *best_distance = best_distance.min(distance);
                         history.push(HistoryEntry {
                             seconds: start.elapsed().as_secs_f64(),
                             generation: generation_count + spent + step,
-                            best: emd_similarity(best_distance),
+                            best: emd_similarity(*best_distance),
                             mean: f64::NAN,
                             phase: "refine",
                         });
                         progress(&Progress {
                             phase: "refine",
                             step: spent + step,
-                            total: config.refine_evaluations * rounds * config.refine_starts.max(1),
-                            best: emd_similarity(best_distance),
+                            total: total_steps,
+                            best: emd_similarity(*best_distance),
                         });
                     },
                 );
-                refined.evaluations += spent - spent_total;
+                refined.evaluations += before;
             }
+            refined
+        };
+        for start_genes in starts {
+            let start_air = evaluate_full(start_genes, &mut full_cache).air_extinction;
+            let refined = run_stage(
+                &start_stage,
+                Refined {
+                    genes: start_genes,
+                    air_extinction: start_air,
+                    evaluations: 0,
+                    distance: f64::INFINITY,
+                },
+                &mut full_cache,
+                &mut start_panels,
+                &mut best_distance,
+                spent_total,
+            );
             spent_total += refined.evaluations;
             if winner
                 .as_ref()
@@ -606,6 +686,23 @@ pub fn search(
             {
                 winner = Some(refined);
             }
+        }
+        if coarse && let Some(best_start) = winner.take() {
+            best_distance = f64::INFINITY;
+            let polished = run_stage(
+                &polish_stage,
+                Refined {
+                    evaluations: 0,
+                    distance: f64::INFINITY,
+                    ..best_start
+                },
+                &mut full_cache,
+                &mut PanelCache::new(config.evaluator.interpolate_extinction),
+                &mut best_distance,
+                spent_total,
+            );
+            spent_total += polished.evaluations;
+            winner = Some(polished);
         }
         let mut refined = winner.unwrap_or(Refined {
             genes,
@@ -670,6 +767,21 @@ struct Refined {
     distance: f64,
 }
 
+/// One stage of the refinement: on how many pixels, for how many evaluations, from how large a
+/// simplex.
+struct RefineStage {
+    /// At most this many cloud pixels (a stratified subset); 0 for all.
+    max_pixels: usize,
+    /// Largest number of objective evaluations.
+    budget: usize,
+    /// The initial simplexes' edges, relative to those of a refinement from the genetic search.
+    simplex_scale: f64,
+}
+
+/// The polish after a coarse refinement starts within a fraction of a percent of its optimum:
+/// its simplexes are a quarter of a first refinement's (1.5 to 6 grid steps of the genes).
+const POLISH_SIMPLEX_SCALE: f64 = 0.25;
+
 /// Nelder-Mead over (extinction, albedo, ambient), in coordinates scaled by each range, on the
 /// smooth transport distance, each channel's air extinction optimised inside every evaluation.
 #[allow(clippy::too_many_arguments)]
@@ -680,16 +792,18 @@ fn refine(
     sun_color: [f64; 3],
     air_distance: f64,
     config: &SearchConfig,
+    stage: &RefineStage,
     start: [f64; 3],
     candidates: Option<&[u32]>,
+    panels: &mut PanelCache,
     on_step: &mut dyn FnMut(usize, f64),
 ) -> Refined {
     let subset = match candidates {
-        Some(c) => Some(match stratified_subset(c.len(), config.refine_pixels) {
+        Some(c) => Some(match stratified_subset(c.len(), stage.max_pixels) {
             Some(picked) => picked.iter().map(|&i| c[i as usize]).collect(),
             None => c.to_vec(),
         }),
-        None => stratified_subset(samples.cloud_pixel_count(), config.refine_pixels),
+        None => stratified_subset(samples.cloud_pixel_count(), stage.max_pixels),
     };
     let pick = |c: usize| -> Vec<f32> {
         match &subset {
@@ -708,6 +822,7 @@ fn refine(
         config.air.max,
     );
     objective.fit_sky_level = config.fit_sky_level;
+    objective.air_scan_pixels = config.refine_air_scan_pixels;
     let evaluator = match &subset {
         Some(s) => Evaluator::with_subset(samples, s.clone(), config.evaluator),
         None => Evaluator::new(samples, config.evaluator),
@@ -717,7 +832,7 @@ fn refine(
         [0, 1, 2].map(|a| ranges[a].clamp(ranges[a].min + x[a] * ranges[a].width()))
     };
     let evaluations = std::cell::Cell::new(0usize);
-    let mut panels = PanelCache::new(config.evaluator.interpolate_extinction);
+    panels.cover(&subset);
     let mut cache: HashMap<[u64; 3], (f64, [f64; 3])> = HashMap::new();
     let mut f = |x: &[f64; 3]| -> (f64, [f64; 3]) {
         let p = to_params(x);
@@ -741,7 +856,7 @@ fn refine(
     // Nelder-Mead stalls on the plateaus of a piecewise-constant distance: restart it from its
     // best point with a fresh, larger simplex until a restart no longer improves.
     for restart in 0..4 {
-        let step = grid_step * [6.0, 12.0, 6.0, 24.0][restart];
+        let step = grid_step * stage.simplex_scale * [6.0, 12.0, 6.0, 24.0][restart];
         let x0 = best_point.0;
         let mut simplex: Vec<([f64; 3], f64)> = Vec::with_capacity(4);
         simplex.push(best_point);
@@ -760,9 +875,9 @@ fn refine(
             &mut simplex,
             &mut |x| f(x).0,
             &clamp01,
-            1e-7,
+            config.refine_tolerance,
             &mut |_, best| {
-                if evaluations.get() >= config.refine_evaluations {
+                if evaluations.get() >= stage.budget {
                     return false;
                 }
                 iteration += 1;
@@ -774,12 +889,13 @@ fn refine(
         if simplex[0].1 <= best_point.1 {
             best_point = simplex[0];
         }
-        if (!improved && restart > 0) || evaluations.get() >= config.refine_evaluations {
+        if (!improved && restart > 0) || evaluations.get() >= stage.budget {
             break;
         }
     }
     let best = best_point.0;
     let (distance, air_extinction) = f(&best);
+
     Refined {
         genes: to_params(&best),
         air_extinction,

@@ -194,7 +194,18 @@ pub struct TransportObjective {
     /// How the render's histogram is blurred for the photo's noise ([`PhotoBlur::None`] unless
     /// set; see the module's notes for what [`FITTED_PHOTO_BLUR`] does and does not fix).
     pub blur: PhotoBlur,
+    /// The air search's scan (steps of 0.1) bins only every k-th pixel, at least this many,
+    /// before the golden-section search on all of them; 0 scans on every pixel.
+    pub air_scan_pixels: usize,
 }
+
+/// From this many pixels on, [`TransportObjective`] bins a histogram in two halves in parallel.
+const PARALLEL_BINNING_PIXELS: usize = 8192;
+
+/// The default of [`TransportObjective::air_scan_pixels`]. On the paper-scale case (28 500 cloud
+/// pixels, so every 7th is scanned) the refinement's air searches took 1.49 s instead of 2.18 s
+/// in one sitting, and the estimate moved by less than 1e-5 (docs/PERFORMANCE.md).
+pub const AIR_SCAN_PIXELS: usize = 4000;
 
 /// The normalised cumulative histogram at codes 0..=254 of `n` pixels binned into four
 /// interleaved histograms.
@@ -272,6 +283,16 @@ impl TransportObjective {
             hard: true,
             fit_sky_level: false,
             blur: PhotoBlur::None,
+            air_scan_pixels: AIR_SCAN_PIXELS,
+        }
+    }
+
+    /// Every how many pixels the air scan bins one, for `n` pixels.
+    fn air_scan_stride(&self, n: usize) -> usize {
+        if self.air_scan_pixels == 0 || n < 2 * self.air_scan_pixels {
+            1
+        } else {
+            n / self.air_scan_pixels
         }
     }
 
@@ -398,16 +419,41 @@ impl TransportObjective {
     }
 
     /// [`TransportObjective::render_cdf`] with hard bins, the sky at its own level and the
-    /// cloud's radiance given per pixel (the same values, bin for bin).
-    fn cloud_cdf(&self, cloud: &[f32], channel: usize, air_extinction: f64) -> [f64; 255] {
+    /// cloud's radiance given per pixel (the same values, bin for bin), over every `stride`-th
+    /// pixel (1 for all).
+    fn cloud_cdf(
+        &self,
+        cloud: &[f32],
+        channel: usize,
+        air_extinction: f64,
+        stride: usize,
+    ) -> [f64; 255] {
+        let stride = stride.max(1);
         let sky = &self.sky[channel];
         let air = (-air_extinction * self.air_distance).exp() as f32;
+        let n = sky.len().min(cloud.len()).div_ceil(stride);
+        let bin = |first: usize, last: usize, counts: &mut [[u32; 256]; 4]| {
+            for i in first..last {
+                let pixel = i * stride;
+                let linear = cloudfit_integrator::seen_through_air(cloud[pixel], sky[pixel], air);
+                counts[i & 3][usize::from(cloudfit_histogram::srgb_code(linear))] += 1;
+            }
+        };
         let mut counts = [[0u32; 256]; 4];
-        for (i, (&sky, &cloud)) in sky.iter().zip(cloud).enumerate() {
-            let linear = cloudfit_integrator::seen_through_air(cloud, sky, air);
-            counts[i & 3][usize::from(cloudfit_histogram::srgb_code(linear))] += 1;
+        if n >= PARALLEL_BINNING_PIXELS {
+            // Two halves at once: the three channels alone would keep two cores busy only two
+            // thirds of the time. Integer counts, so the sum does not depend on the split.
+            let mut upper = [[0u32; 256]; 4];
+            rayon::join(|| bin(0, n / 2, &mut counts), || bin(n / 2, n, &mut upper));
+            for (total, half) in counts.iter_mut().zip(&upper) {
+                for (t, h) in total.iter_mut().zip(half) {
+                    *t += h;
+                }
+            }
+        } else {
+            bin(0, n, &mut counts);
         }
-        cumulative_of(&counts, sky.len())
+        cumulative_of(&counts, n)
     }
 
     /// The blur width (code values) that one channel's distance uses at the given parameters:
@@ -457,7 +503,7 @@ impl TransportObjective {
         );
         let mut f = |air: f64, sky_scale: f64| {
             if sky_scale == 1.0 && self.hard {
-                let cdf = self.cloud_cdf(&cloud, channel, air);
+                let cdf = self.cloud_cdf(&cloud, channel, air, 1);
                 self.blurred_channel_distance(&cdf, channel).0
             } else {
                 self.channel_distance_scaled(
@@ -467,18 +513,37 @@ impl TransportObjective {
         };
         let step = 0.1;
         let n = (self.air_max / step).round() as usize;
-        let mut best = (0.0, f64::INFINITY);
+        // The scan only has to find the bracket: with hard bins it bins a stratified subset
+        // (every `stride`-th pixel, at least AIR_SCAN_PIXELS of them), and the bracket is two
+        // steps wide on either side so that the subset's histogram may pick a neighbour.
+        let stride = if self.hard {
+            self.air_scan_stride(cloud.len())
+        } else {
+            1
+        };
+        let mut scanned = (0.0, f64::INFINITY);
         for i in 0..=n {
             let air = (i as f64 * step).min(self.air_max);
-            let d = f(air, 1.0);
-            if d < best.1 {
-                best = (air, d);
+            let d = if stride > 1 {
+                let cdf = self.cloud_cdf(&cloud, channel, air, stride);
+                self.blurred_channel_distance(&cdf, channel).0
+            } else {
+                f(air, 1.0)
+            };
+            if d < scanned.1 {
+                scanned = (air, d);
             }
         }
         let bracket = |centre: f64, half: f64, lo: f64, hi: f64| {
             ((centre - half).max(lo), (centre + half).min(hi))
         };
-        let (lo, hi) = bracket(best.0, step, 0.0, self.air_max);
+        let half_width = if stride > 1 { 2.0 * step } else { step };
+        let mut best = if stride > 1 {
+            (scanned.0, f(scanned.0, 1.0))
+        } else {
+            scanned
+        };
+        let (lo, hi) = bracket(best.0, half_width, 0.0, self.air_max);
         let (air, d) = golden(lo, hi, 1e-6, |air| f(air, 1.0));
         if d < best.1 {
             best = (air, d);
@@ -604,7 +669,8 @@ mod tests {
     #[test]
     fn the_precomputed_cloud_bins_as_the_full_render_does() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let n = 3000;
+        // Enough pixels to be binned in two halves in parallel.
+        let n = PARALLEL_BINNING_PIXELS + 1001;
         let terms = CloudTerms {
             extinction: 0.5,
             sun: (0..n).map(|_| rng.random_range(0.0..2.0)).collect(),
@@ -619,9 +685,69 @@ mod tests {
         let mut scratch = Vec::new();
         for air in [0.0, 0.37, 1.2, 2.0] {
             terms.cloud_radiances_into(0.9, 0.6, 0.2, &objective.sky[1], &mut cloud);
-            let fast = objective.cloud_cdf(&cloud, 1, air);
+            let fast = objective.cloud_cdf(&cloud, 1, air, 1);
             let full = objective.render_cdf(&terms, 0.6, 0.2, 1, air, 1.0, &mut scratch);
             assert_eq!(fast, full, "air {air}");
+            // Every third pixel: the histogram of an objective that holds only those.
+            let every_third = |v: &[f32]| v.iter().step_by(3).copied().collect::<Vec<f32>>();
+            let sky = every_third(&objective.sky[1]);
+            let thinned = TransportObjective::new(
+                &target,
+                [sky.clone(), sky.clone(), sky],
+                [0.9; 3],
+                1.3,
+                2.0,
+            );
+            assert_eq!(
+                objective.cloud_cdf(&cloud, 1, air, 3),
+                thinned.cloud_cdf(&every_third(&cloud), 1, air, 1),
+                "air {air}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_air_scan_on_a_subset_finds_the_air_of_the_full_scan() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let n = 20_000;
+        let terms = CloudTerms {
+            extinction: 0.5,
+            sun: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
+            ambient: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
+            transmittance: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
+        };
+        let sky: Vec<f32> = (0..n).map(|i| 0.1 + 0.5 * i as f32 / n as f32).collect();
+        for truth in [0.0, 0.23, 0.97, 1.64] {
+            // The photo: the render at air extinction `truth`, in every channel.
+            let air = (-truth * 1.3f64).exp() as f32;
+            let codes: Vec<u8> = (0..n)
+                .map(|i| {
+                    let cloud = terms.seen_radiance(i, 0.9, 0.6, 0.2, sky[i], 1.0);
+                    cloudfit_histogram::srgb_code(cloudfit_integrator::seen_through_air(
+                        cloud, sky[i], air,
+                    ))
+                })
+                .collect();
+            let histogram = ChannelHistogram::from_codes(codes.iter().copied(), 256).unwrap();
+            let target = [histogram.clone(), histogram.clone(), histogram];
+            let mut objective = TransportObjective::new(
+                &target,
+                [sky.clone(), sky.clone(), sky.clone()],
+                [0.9; 3],
+                1.3,
+                2.0,
+            );
+            assert!(objective.air_scan_stride(n) > 1);
+            let mut scratch = Vec::new();
+            let subset = objective.best_air(&terms, 0.6, 0.2, 0, &mut scratch);
+            objective.air_scan_pixels = 0;
+            let every = objective.best_air(&terms, 0.6, 0.2, 0, &mut scratch);
+            // Both land where at most two of the 20 000 pixels sit in another bin than the
+            // photo's, next to the truth.
+            for found in [subset, every] {
+                assert!(found.1 <= 1e-4, "truth {truth}: {found:?}");
+                assert!((found.0 - truth).abs() < 1e-3, "truth {truth}: {found:?}");
+            }
         }
     }
 
