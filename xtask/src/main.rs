@@ -294,7 +294,7 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
 /// The configurations `cargo xtask bench` measures, each a change to the default estimate of
 /// the bench's case (`input`: the case as written; `hidden`: its scene without the sun's
 /// direction; `padded`: its volume in a grid twice as large on each axis, empty around it).
-const BENCH_CONFIGS: [&str; 26] = [
+const BENCH_CONFIGS: [&str; 22] = [
     "pixels (default)",
     "pixels, fit view step 0.125",
     "pixels, fit view step 0.5",
@@ -307,13 +307,9 @@ const BENCH_CONFIGS: [&str; 26] = [
     "histograms, view step 0.25",
     "histograms, refine on 12k pixels",
     "histograms, one refinement start",
-    "histograms, coarse refine on 8k",
-    "histograms, refine tolerance 1e-5",
+    "histograms, refine tolerance 1e-7",
     "histograms, air scan on every pixel",
-    "histograms, refine tolerance 1e-4",
-    "histograms, tolerance 1e-5, coarse on 8k",
-    "histograms, coarse refine on 4k",
-    "histograms, coarse on 8k, 4 starts",
+    "histograms, coarse refine on 8k",
     "histograms, GA on 4k pixels",
     "histograms, GA on unmerged samples",
     "histograms, no early ray exit",
@@ -464,18 +460,8 @@ fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
         "histograms, refine on 12k pixels" => job.search.refine_pixels = 12_000,
         "histograms, one refinement start" => job.search.refine_starts = 1,
         "histograms, coarse refine on 8k" => job.search.refine_coarse_pixels = 8_000,
-        "histograms, refine tolerance 1e-5" => job.search.refine_tolerance = 1e-5,
+        "histograms, refine tolerance 1e-7" => job.search.refine_tolerance = 1e-7,
         "histograms, air scan on every pixel" => job.search.refine_air_scan_pixels = 0,
-        "histograms, refine tolerance 1e-4" => job.search.refine_tolerance = 1e-4,
-        "histograms, tolerance 1e-5, coarse on 8k" => {
-            job.search.refine_tolerance = 1e-5;
-            job.search.refine_coarse_pixels = 8_000;
-        }
-        "histograms, coarse refine on 4k" => job.search.refine_coarse_pixels = 4_000,
-        "histograms, coarse on 8k, 4 starts" => {
-            job.search.refine_coarse_pixels = 8_000;
-            job.search.refine_starts = 4;
-        }
         "histograms, no early ray exit" => job.search.evaluator.early_exit = false,
         "histograms, GA on 4k pixels" => job.search.ga_pixels = 4_000,
         "histograms, GA on unmerged samples" => job.search.ga_sample_merge = 1,

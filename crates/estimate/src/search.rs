@@ -104,7 +104,11 @@ pub struct SearchConfig {
     /// ([`crate::transport::TransportObjective::air_scan_pixels`]); 0 scans on every pixel.
     pub refine_air_scan_pixels: usize,
     /// The refinement's Nelder-Mead stops when its simplex is smaller than this, in each
-    /// parameter's range (1e-5 of a range 0..1 is 1e-5 in the parameter).
+    /// parameter's range (1e-4 of a range 0..1 is 1e-4 in the parameter), and restarts from a
+    /// fresh simplex while that improves. A finer tolerance spends the evaluation budget on
+    /// the first descent and leaves none for the restarts that escape a flat region: with 1e-7,
+    /// `cargo xtask validate --only mask --compare histograms` had seed 1 at 5.8 % and seed 5 at
+    /// 1.6 %; with 1e-5 at 0.18 % and 0.08 %; with 1e-4 every case is within 0.03 %.
     pub refine_tolerance: f64,
     /// Plain binary genes as in the paper (otherwise Gray coding, whose neighbouring values are
     /// one bit flip apart).
@@ -185,7 +189,7 @@ impl SearchConfig {
             refine_evaluations: 200,
             refine_coarse_pixels: 0,
             refine_polish_evaluations: 120,
-            refine_tolerance: 1e-7,
+            refine_tolerance: 1e-4,
             refine_air_scan_pixels: crate::transport::AIR_SCAN_PIXELS,
             visibility_threshold: None,
             photo_cloud_pixels: None,
