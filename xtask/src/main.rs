@@ -230,6 +230,7 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
             max: 2.0,
             step: 0.05,
             refine_iterations: 24,
+            scan_pixels: 0,
         },
         metric: if flag_emd {
             Metric::EarthMover
@@ -461,7 +462,10 @@ fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
         "histograms, one refinement start" => job.search.refine_starts = 1,
         "histograms, coarse refine on 8k" => job.search.refine_coarse_pixels = 8_000,
         "histograms, refine tolerance 1e-7" => job.search.refine_tolerance = 1e-7,
-        "histograms, air scan on every pixel" => job.search.refine_air_scan_pixels = 0,
+        "histograms, air scan on every pixel" => {
+            job.search.refine_air_scan_pixels = 0;
+            job.search.air.scan_pixels = 0;
+        }
         "histograms, no early ray exit" => job.search.evaluator.early_exit = false,
         "histograms, GA on 4k pixels" => job.search.ga_pixels = 4_000,
         "histograms, GA on unmerged samples" => job.search.ga_sample_merge = 1,

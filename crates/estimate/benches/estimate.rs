@@ -1,13 +1,15 @@
 //! Benchmarks of the estimate's search pieces at the paper's scale (the procedural cumulus on a
 //! 280 x 100 x 186 grid, 640 x 480 pixels): the evaluator's terms for a new extinction, one
-//! individual of the genetic search with a cached extinction (its air search on histograms), the
-//! pixel fit, and a sun search over a few directions.
+//! individual of the genetic search with a cached extinction (its air search on histograms, the
+//! paper's and the default search's), one refinement step's air search, the pixel fit, and a sun
+//! search over a few directions.
 
 use std::hint::black_box;
 
 use cloudfit_estimate::{
     AirSearch, FitRanges, Metric, Objective, PrecomputeConfig, Range, SearchConfig, Stage,
     SunSearchConfig, SynthSpec, estimate_sun, search_pixels, synth_case,
+    transport::TransportObjective,
 };
 use cloudfit_histogram::{ChannelHistogram, srgb_decode};
 use cloudfit_integrator::{Evaluator, EvaluatorConfig, Params};
@@ -101,6 +103,55 @@ fn benches(c: &mut Criterion) {
         "one individual, cached extinction: air search (eq. 5)",
         |b| b.iter(|| objective.evaluate(&terms, black_box(0.6), black_box(0.2))),
     );
+    // The default search's air searches: a genetic individual on 12k pixels and a refinement
+    // step on all of them, each with its scan on a subset (the default) and on every pixel.
+    let search_defaults = SearchConfig::default_with_seed(1);
+    let n_cloud = samples.cloud_pixel_count();
+    let ga_pixels: Vec<usize> = (0..search_defaults.ga_pixels.min(n_cloud))
+        .map(|i| i * n_cloud / search_defaults.ga_pixels.min(n_cloud))
+        .collect();
+    let ga_terms = cloudfit_integrator::CloudTerms {
+        extinction: terms.extinction,
+        sun: ga_pixels.iter().map(|&i| terms.sun[i]).collect(),
+        ambient: ga_pixels.iter().map(|&i| terms.ambient[i]).collect(),
+        transmittance: ga_pixels.iter().map(|&i| terms.transmittance[i]).collect(),
+    };
+    for scan_pixels in [search_defaults.air.scan_pixels, 0] {
+        let ga_objective = Objective {
+            sky: [0, 1, 2].map(|c| ga_pixels.iter().map(|&i| sky_per_cloud[i][c]).collect()),
+            air: AirSearch {
+                scan_pixels,
+                ..search_defaults.air
+            },
+            metric: search_defaults.ga_metric,
+            ..objective.clone()
+        };
+        let name = format!(
+            "one individual of the default GA, {} pixels: air search, scan on {}",
+            ga_pixels.len(),
+            if scan_pixels > 0 { "a subset" } else { "all" }
+        );
+        group.bench_function(name, |b| {
+            b.iter(|| ga_objective.evaluate(&ga_terms, black_box(0.6), black_box(0.2)))
+        });
+    }
+    for scan_pixels in [search_defaults.refine_air_scan_pixels, 0] {
+        let mut transport = TransportObjective::new(
+            &target,
+            [0, 1, 2].map(|c| sky_per_cloud.iter().map(|s| s[c]).collect()),
+            stage.sun_color,
+            stage.air_distance,
+            search_defaults.air.max,
+        );
+        transport.air_scan_pixels = scan_pixels;
+        let name = format!(
+            "one refinement step, all cloud pixels: air search, scan on {}",
+            if scan_pixels > 0 { "a subset" } else { "all" }
+        );
+        group.bench_function(name, |b| {
+            b.iter(|| transport.evaluate(&terms, black_box(0.6), black_box(0.2)))
+        });
+    }
     group.bench_function("pixel fit of every parameter, 12k pixels", |b| {
         b.iter(|| {
             search_pixels(

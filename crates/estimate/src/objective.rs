@@ -16,6 +16,10 @@ pub struct AirSearch {
     /// Golden-section iterations after the scan, around its best value (0: the paper's scan
     /// alone).
     pub refine_iterations: usize,
+    /// With golden-section iterations to follow, the scan bins only every k-th pixel, at least
+    /// this many (the golden-section search then bins all of them, on a bracket two steps wide
+    /// on either side of the scan's best); 0 scans every pixel.
+    pub scan_pixels: usize,
 }
 
 impl AirSearch {
@@ -25,6 +29,7 @@ impl AirSearch {
         max: 2.0,
         step: 0.1,
         refine_iterations: 0,
+        scan_pixels: 0,
     };
 
     /// The scan's values.
@@ -113,7 +118,7 @@ impl Objective {
             &self.sky[channel],
             &mut cloud,
         );
-        self.channel_l1(&cloud, channel, air_extinction, &mut counts)
+        self.channel_l1(&cloud, channel, air_extinction, 1, &mut counts)
     }
 
     fn search_channel(
@@ -133,10 +138,20 @@ impl Objective {
             &self.sky[channel],
             &mut cloud,
         );
-        let mut score = |air: f64| self.channel_l1(&cloud, channel, air, &mut counts);
+        let n = self.sky[channel].len();
+        let stride = if self.air.refine_iterations > 0
+            && self.air.scan_pixels > 0
+            && n >= 2 * self.air.scan_pixels
+        {
+            n / self.air.scan_pixels
+        } else {
+            1
+        };
+        let mut score =
+            |air: f64, stride: usize| self.channel_l1(&cloud, channel, air, stride, &mut counts);
         let mut best = (self.air.min, f64::NEG_INFINITY);
         for air in self.air.grid() {
-            let s = score(air);
+            let s = score(air, stride);
             if s > best.1 {
                 best = (air, s);
             }
@@ -144,13 +159,26 @@ impl Objective {
         if self.air.refine_iterations > 0 {
             // Golden-section search on the bracket around the best scanned value, for the
             // given number of iterations (each shrinks the bracket by the golden ratio).
+            let half_width = if stride > 1 {
+                // The scan saw a subset: its best may be a neighbour of the best on all pixels.
+                best.1 = score(best.0, 1);
+                2.0 * self.air.step
+            } else {
+                self.air.step
+            };
             let (lo, hi) = (
-                (best.0 - self.air.step).max(self.air.min),
-                (best.0 + self.air.step).min(self.air.max),
+                (best.0 - half_width).max(self.air.min),
+                (best.0 + half_width).min(self.air.max),
             );
             let ratio: f64 = 0.5 * (5f64.sqrt() - 1.0);
-            let tolerance = (hi - lo) * ratio.powi(self.air.refine_iterations as i32);
-            let (x, f) = crate::transport::golden(lo, hi, tolerance, |x| -score(x));
+            // The width the iterations would leave of a bracket one step on either side.
+            let width = if stride > 1 {
+                2.0 * self.air.step
+            } else {
+                hi - lo
+            };
+            let tolerance = width * ratio.powi(self.air.refine_iterations as i32);
+            let (x, f) = crate::transport::golden(lo, hi, tolerance, |x| -score(x, 1));
             if -f > best.1 {
                 best = (x, -f);
             }
@@ -158,13 +186,14 @@ impl Objective {
         best
     }
 
-    /// One channel's similarity `1 / (L1 + 1)` at one air extinction.
+    /// One channel's score at one air extinction, over every `stride`-th pixel (1 for all).
     #[inline]
     fn channel_l1(
         &self,
         cloud: &[f32],
         channel: usize,
         air_extinction: f64,
+        stride: usize,
         counts: &mut [u32; 256],
     ) -> f64 {
         let air = (-air_extinction * self.air_distance).exp() as f32;
@@ -172,16 +201,17 @@ impl Objective {
         // Four interleaved histograms: consecutive pixels often fall in the same bin, and one
         // histogram would make each count wait for the previous one.
         let mut partial = [[0u32; 256]; 4];
-        for (i, (&sky, &cloud)) in sky.iter().zip(cloud).enumerate() {
+        let mut total = 0u32;
+        for (i, (&sky, &cloud)) in sky.iter().zip(cloud).step_by(stride.max(1)).enumerate() {
             let radiance = seen_through_air(cloud, sky, air);
             partial[i & 3][srgb_code(radiance) as usize] += 1;
+            total += 1;
         }
         for (code, count) in counts.iter_mut().enumerate() {
             *count = partial.iter().map(|h| h[code]).sum();
         }
         let target = &self.target[channel];
         // Both histograms are over the same 256 codes and the counts sum to the pixel count.
-        let total = self.sky[channel].len() as u32;
         match self.metric {
             Metric::Similarity => target.similarity_counts(counts, total),
             Metric::EarthMover => target.emd_counts(counts, total).map(|d| -d),

@@ -178,6 +178,7 @@ impl SearchConfig {
             seed,
             air: AirSearch {
                 refine_iterations: 8,
+                scan_pixels: crate::transport::AIR_SCAN_PIXELS,
                 ..AirSearch::PAPER
             },
             ga_pixels: 12_000,
