@@ -202,10 +202,19 @@ impl Objective {
         // histogram would make each count wait for the previous one.
         let mut partial = [[0u32; 256]; 4];
         let mut total = 0u32;
-        for (i, (&sky, &cloud)) in sky.iter().zip(cloud).step_by(stride.max(1)).enumerate() {
-            let radiance = seen_through_air(cloud, sky, air);
-            partial[i & 3][srgb_code(radiance) as usize] += 1;
+        let mut bin = |i: usize, sky: f32, cloud: f32| {
+            partial[i & 3][srgb_code(seen_through_air(cloud, sky, air)) as usize] += 1;
             total += 1;
+        };
+        // Two loops: `step_by` would cost the plain pass (the paper's search) half its speed.
+        if stride > 1 {
+            for (i, (&sky, &cloud)) in sky.iter().zip(cloud).step_by(stride).enumerate() {
+                bin(i, sky, cloud);
+            }
+        } else {
+            for (i, (&sky, &cloud)) in sky.iter().zip(cloud).enumerate() {
+                bin(i, sky, cloud);
+            }
         }
         for (code, count) in counts.iter_mut().enumerate() {
             *count = partial.iter().map(|h| h[code]).sum();

@@ -433,10 +433,21 @@ impl TransportObjective {
         let air = (-air_extinction * self.air_distance).exp() as f32;
         let n = sky.len().min(cloud.len()).div_ceil(stride);
         let bin = |first: usize, last: usize, counts: &mut [[u32; 256]; 4]| {
-            for i in first..last {
-                let pixel = i * stride;
-                let linear = cloudfit_integrator::seen_through_air(cloud[pixel], sky[pixel], air);
+            let mut count = |i: usize, sky: f32, cloud: f32| {
+                let linear = cloudfit_integrator::seen_through_air(cloud, sky, air);
                 counts[i & 3][usize::from(cloudfit_histogram::srgb_code(linear))] += 1;
+            };
+            // Two loops: `step_by` would cost the plain pass half its speed.
+            if stride > 1 {
+                let pixels = sky.iter().zip(cloud).step_by(stride).enumerate();
+                for (i, (&sky, &cloud)) in pixels.skip(first).take(last - first) {
+                    count(i, sky, cloud);
+                }
+            } else {
+                let pixels = sky[first..last].iter().zip(&cloud[first..last]);
+                for (i, (&sky, &cloud)) in pixels.enumerate() {
+                    count(first + i, sky, cloud);
+                }
             }
         };
         let mut counts = [[0u32; 256]; 4];
