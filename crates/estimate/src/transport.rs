@@ -202,9 +202,11 @@ pub struct TransportObjective {
 /// From this many pixels on, [`TransportObjective`] bins a histogram in two halves in parallel.
 const PARALLEL_BINNING_PIXELS: usize = 8192;
 
-/// The default of [`TransportObjective::air_scan_pixels`]. On the paper-scale case (28 500 cloud
-/// pixels, so every 7th is scanned) the refinement's air searches took 1.49 s instead of 2.18 s
-/// in one sitting, and the estimate moved by less than 1e-5 (docs/PERFORMANCE.md).
+/// The default of [`TransportObjective::air_scan_pixels`] and of the genetic search's
+/// [`crate::AirSearch::scan_pixels`]. On the paper-scale case (`cargo bench -p
+/// cloudfit-estimate`, one run) a refinement step's air search over the 28 500 cloud pixels
+/// (every 7th scanned) takes 4.56 ms instead of 5.75 ms, a genetic individual's over 12 000
+/// (every 3rd) 1.97 ms instead of 2.16 ms; the estimate moves by less than 1e-4.
 pub const AIR_SCAN_PIXELS: usize = 4000;
 
 /// The normalised cumulative histogram at codes 0..=254 of `n` pixels binned into four
