@@ -228,3 +228,55 @@ impl Objective {
         .unwrap_or(f64::NEG_INFINITY)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn a_scan_on_a_subset_finds_the_air_of_the_scan_on_every_pixel() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let n = 12_000;
+        let terms = CloudTerms {
+            extinction: 0.5,
+            sun: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
+            ambient: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
+            transmittance: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
+        };
+        let sky: Vec<f32> = (0..n).map(|i| 0.1 + 0.5 * i as f32 / n as f32).collect();
+        for truth in [0.0, 0.37, 1.18, 1.93] {
+            let air = (-truth * 0.8f64).exp() as f32;
+            let mut cloud = Vec::new();
+            terms.cloud_radiances_into(0.9, 0.6, 0.2, &sky, &mut cloud);
+            let histogram = ChannelHistogram::from_codes(
+                cloud
+                    .iter()
+                    .zip(&sky)
+                    .map(|(&c, &s)| srgb_code(seen_through_air(c, s, air))),
+                256,
+            )
+            .unwrap();
+            let objective = |scan_pixels: usize| Objective {
+                target: [histogram.clone(), histogram.clone(), histogram.clone()],
+                sky: [sky.clone(), sky.clone(), sky.clone()],
+                sun_color: [0.9; 3],
+                air_distance: 0.8,
+                air: AirSearch {
+                    refine_iterations: 8,
+                    scan_pixels,
+                    ..AirSearch::PAPER
+                },
+                metric: Metric::EarthMover,
+            };
+            let subset = objective(3000).search_channel(&terms, 0.6, 0.2, 0);
+            let every = objective(0).search_channel(&terms, 0.6, 0.2, 0);
+            // Both within the golden-section search's last bracket (0.2 * 0.618^8 = 0.004) of
+            // the truth, at a distance of a few pixels' worth of code values.
+            for (found, score) in [subset, every] {
+                assert!((found - truth).abs() < 5e-3, "truth {truth}: {found}");
+                assert!(score > -1e-2, "truth {truth}: {score}");
+            }
+        }
+    }
+}
