@@ -176,8 +176,10 @@ impl SearchConfig {
             stall_generations: 12,
             target_similarity: 0.9999,
             seed,
+            // Five golden-section iterations (0.2 * 0.618^5 = 0.018) are enough for the genetic
+            // search, which only has to find the refinement's basin.
             air: AirSearch {
-                refine_iterations: 8,
+                refine_iterations: 5,
                 scan_pixels: crate::transport::AIR_SCAN_PIXELS,
                 ..AirSearch::PAPER
             },

@@ -199,6 +199,11 @@ pub struct TransportObjective {
     pub air_scan_pixels: usize,
 }
 
+/// Width to which [`TransportObjective::best_air`]'s golden-section search brackets the air
+/// extinction (1e-6 before the fourth session: five more histograms a channel and step, and
+/// the same estimates to 0.03 % on `cargo xtask validate --only mask --compare histograms`).
+pub const AIR_TOLERANCE: f64 = 1e-5;
+
 /// From this many pixels on, [`TransportObjective`] bins a histogram in two halves in parallel.
 const PARALLEL_BINNING_PIXELS: usize = 8192;
 
@@ -557,7 +562,7 @@ impl TransportObjective {
             scanned
         };
         let (lo, hi) = bracket(best.0, half_width, 0.0, self.air_max);
-        let (air, d) = golden(lo, hi, 1e-6, |air| f(air, 1.0));
+        let (air, d) = golden(lo, hi, AIR_TOLERANCE, |air| f(air, 1.0));
         if d < best.1 {
             best = (air, d);
         }
