@@ -232,19 +232,11 @@ impl Objective {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{RngExt, SeedableRng};
 
     #[test]
     fn a_scan_on_a_subset_finds_the_air_of_the_scan_on_every_pixel() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let n = 12_000;
-        let terms = CloudTerms {
-            extinction: 0.5,
-            sun: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
-            ambient: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
-            transmittance: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
-        };
-        let sky: Vec<f32> = (0..n).map(|i| 0.1 + 0.5 * i as f32 / n as f32).collect();
+        let (terms, sky) = crate::transport::air_search_case(5, n);
         for truth in [0.0, 0.37, 1.18, 1.93] {
             let air = (-truth * 0.8f64).exp() as f32;
             let mut cloud = Vec::new();

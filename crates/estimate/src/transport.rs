@@ -204,6 +204,23 @@ pub struct TransportObjective {
 /// the same estimates to 0.03 % on `cargo xtask validate --only mask --compare histograms`).
 pub const AIR_TOLERANCE: f64 = 1e-5;
 
+/// For the air searches' tests: `n` pixels of random cloud terms (seeded) in front of a sky that
+/// ramps from 0.1 to 0.6.
+#[cfg(test)]
+pub(crate) fn air_search_case(seed: u64, n: usize) -> (CloudTerms, Vec<f32>) {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut draw = || -> Vec<f32> { (0..n).map(|_| rng.random_range(0.0..1.0)).collect() };
+    let terms = CloudTerms {
+        extinction: 0.5,
+        sun: draw(),
+        ambient: draw(),
+        transmittance: draw(),
+    };
+    let sky = (0..n).map(|i| 0.1 + 0.5 * i as f32 / n as f32).collect();
+    (terms, sky)
+}
+
 /// From this many pixels on, [`TransportObjective`] bins a histogram in two halves in parallel.
 const PARALLEL_BINNING_PIXELS: usize = 8192;
 
@@ -726,15 +743,8 @@ mod tests {
 
     #[test]
     fn the_air_scan_on_a_subset_finds_the_air_of_the_full_scan() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let n = 20_000;
-        let terms = CloudTerms {
-            extinction: 0.5,
-            sun: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
-            ambient: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
-            transmittance: (0..n).map(|_| rng.random_range(0.0..1.0)).collect(),
-        };
-        let sky: Vec<f32> = (0..n).map(|i| 0.1 + 0.5 * i as f32 / n as f32).collect();
+        let (terms, sky) = air_search_case(11, n);
         for truth in [0.0, 0.23, 0.97, 1.64] {
             // The photo: the render at air extinction `truth`, in every channel.
             let air = (-truth * 1.3f64).exp() as f32;
