@@ -92,12 +92,12 @@ pub struct SearchConfig {
     pub fit_sky_level: bool,
     /// Largest number of objective evaluations of the refinement, per start and round.
     pub refine_evaluations: usize,
-    /// Coarse to fine: when the refinement would compare more cloud pixels than this, each start
-    /// is first refined on a stratified subset of this many, and only the best result is then
-    /// polished on all `refine_pixels`, from a smaller simplex; 0 refines every start on all of
-    /// them.
+    /// Coarse to fine: when the refinement would compare more cloud pixels than this, the first
+    /// start is refined on all `refine_pixels`, every other start on a stratified subset of this
+    /// many, and one of those is polished on all of them (from a smaller simplex) only when it
+    /// beats the best so far on the subset; 0 refines every start on all of them.
     pub refine_coarse_pixels: usize,
-    /// Largest number of objective evaluations of the polish that follows a coarse refinement.
+    /// Largest number of objective evaluations of the polish of a coarse start.
     pub refine_polish_evaluations: usize,
     /// The refinement's air search scans on a stratified subset of at least this many pixels
     /// before its golden-section search on all of them
@@ -584,19 +584,21 @@ pub fn search(
                 starts.push(*candidate);
             }
         }
-        // Coarse to fine: the starts on a subset of the pixels, then the best on all of them.
+        // Coarse to fine: the first start on every pixel; the others on a subset, and only one
+        // that beats the best so far on that subset is polished on every pixel.
         let fine_pixels = if config.refine_pixels == 0 {
             n_cloud
         } else {
             config.refine_pixels.min(n_cloud)
         };
         let coarse = config.refine_coarse_pixels > 0 && config.refine_coarse_pixels < fine_pixels;
-        let start_stage = RefineStage {
-            max_pixels: if coarse {
-                config.refine_coarse_pixels
-            } else {
-                config.refine_pixels
-            },
+        let full_stage = RefineStage {
+            max_pixels: config.refine_pixels,
+            budget: config.refine_evaluations,
+            simplex_scale: 1.0,
+        };
+        let coarse_stage = RefineStage {
+            max_pixels: config.refine_coarse_pixels,
             budget: config.refine_evaluations,
             simplex_scale: 1.0,
         };
@@ -605,16 +607,10 @@ pub fn search(
             budget: config.refine_polish_evaluations,
             simplex_scale: POLISH_SIMPLEX_SCALE,
         };
-        let total_steps = config.refine_evaluations * rounds * starts.len()
-            + if coarse {
-                config.refine_polish_evaluations * rounds
-            } else {
-                0
-            };
-        let mut start_panels = PanelCache::new(config.evaluator.interpolate_extinction);
+        let total_steps = config.refine_evaluations * rounds * starts.len();
+        let mut full_panels = PanelCache::new(config.evaluator.interpolate_extinction);
         let mut winner: Option<Refined> = None;
-        // The best distance over every start so far, for the history (reset for the polish,
-        // whose distances are over other pixels).
+        // The best distance over all pixels so far, for the history.
         let mut best_distance = f64::INFINITY;
         let mut spent_total = 0usize;
         let mut run_stage = |stage: &RefineStage,
@@ -622,6 +618,7 @@ pub fn search(
                              full_cache: &mut TermCache<'_>,
                              panels: &mut PanelCache,
                              best_distance: &mut f64,
+                             track: bool,
                              spent_total: usize|
          -> Refined {
             for _ in 0..rounds {
@@ -651,7 +648,10 @@ pub fn search(
                     candidates.as_deref(),
                     panels,
                     &mut |step, distance| {
-                        *best_distance = best_distance.min(distance);
+                        // Distances over a subset of the pixels are not the history's.
+                        if track {
+                            *best_distance = best_distance.min(distance);
+                        }
                         history.push(HistoryEntry {
                             seconds: start.elapsed().as_secs_f64(),
                             generation: generation_count + spent + step,
@@ -671,45 +671,101 @@ pub fn search(
             }
             refined
         };
-        for start_genes in starts {
+        let mut coarse_panels = PanelCache::new(config.evaluator.interpolate_extinction);
+        // The winner's distance over the coarse subset, refined there, once it is needed.
+        let mut winner_on_coarse: Option<f64> = None;
+        for (index, start_genes) in starts.into_iter().enumerate() {
             let start_air = evaluate_full(start_genes, &mut full_cache).air_extinction;
-            let refined = run_stage(
-                &start_stage,
-                Refined {
-                    genes: start_genes,
-                    air_extinction: start_air,
-                    evaluations: 0,
-                    distance: f64::INFINITY,
-                },
+            let start = Refined {
+                genes: start_genes,
+                air_extinction: start_air,
+                evaluations: 0,
+                distance: f64::INFINITY,
+            };
+            let Some(best_so_far) = winner.as_ref().filter(|_| coarse && index > 0) else {
+                let refined = run_stage(
+                    &full_stage,
+                    start,
+                    &mut full_cache,
+                    &mut full_panels,
+                    &mut best_distance,
+                    true,
+                    spent_total,
+                );
+                spent_total += refined.evaluations;
+                if winner
+                    .as_ref()
+                    .is_none_or(|w| refined.distance < w.distance)
+                {
+                    winner = Some(refined);
+                    winner_on_coarse = None;
+                }
+                continue;
+            };
+            let candidate = run_stage(
+                &coarse_stage,
+                start,
                 &mut full_cache,
-                &mut start_panels,
+                &mut coarse_panels,
                 &mut best_distance,
+                false,
                 spent_total,
             );
-            spent_total += refined.evaluations;
-            if winner
-                .as_ref()
-                .is_none_or(|w| refined.distance < w.distance)
-            {
-                winner = Some(refined);
+            spent_total += candidate.evaluations;
+            // A start that ends near the winner found the same basin, which the winner has
+            // already refined on every pixel.
+            let far = (0..3).any(|a| {
+                (candidate.genes[a] - best_so_far.genes[a]).abs() / ranges[a].width().max(1e-300)
+                    >= 8.0 * grid_step
+            });
+            if !far {
+                continue;
             }
-        }
-        if coarse && let Some(best_start) = winner.take() {
-            best_distance = f64::INFINITY;
-            let polished = run_stage(
-                &polish_stage,
-                Refined {
-                    evaluations: 0,
-                    distance: f64::INFINITY,
-                    ..best_start
-                },
-                &mut full_cache,
-                &mut PanelCache::new(config.evaluator.interpolate_extinction),
-                &mut best_distance,
-                spent_total,
-            );
-            spent_total += polished.evaluations;
-            winner = Some(polished);
+            let on_coarse = match winner_on_coarse {
+                Some(distance) => distance,
+                None => {
+                    // Refined on the subset too, so that both are compared at the subset's own
+                    // optimum of their basin (the subset's optimum is not all pixels' one).
+                    let scored = run_stage(
+                        &coarse_stage,
+                        Refined {
+                            evaluations: 0,
+                            distance: f64::INFINITY,
+                            ..*best_so_far
+                        },
+                        &mut full_cache,
+                        &mut coarse_panels,
+                        &mut best_distance,
+                        false,
+                        spent_total,
+                    );
+                    spent_total += scored.evaluations;
+                    *winner_on_coarse.insert(scored.distance)
+                }
+            };
+            if candidate.distance < on_coarse {
+                let polished = run_stage(
+                    &polish_stage,
+                    Refined {
+                        evaluations: 0,
+                        distance: f64::INFINITY,
+                        ..candidate
+                    },
+                    &mut full_cache,
+                    &mut full_panels,
+                    &mut best_distance,
+                    true,
+                    spent_total,
+                );
+                spent_total += polished.evaluations;
+                if winner
+                    .as_ref()
+                    .is_none_or(|w| polished.distance < w.distance)
+                {
+                    winner = Some(polished);
+                    winner_on_coarse = None;
+                }
+            }
         }
         let mut refined = winner.unwrap_or(Refined {
             genes,
@@ -860,6 +916,7 @@ fn refine(
     let clamp01 = |x: [f64; 3]| x.map(|v| v.clamp(0.0, 1.0));
     let mut iteration = 0usize;
     let mut best_point = (x0, f(&x0).0);
+
     // Nelder-Mead stalls on the plateaus of a piecewise-constant distance: restart it from its
     // best point with a fresh, larger simplex until a restart no longer improves.
     for restart in 0..4 {

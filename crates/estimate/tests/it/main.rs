@@ -98,7 +98,8 @@ fn coarse_to_fine_refinement_recovers_a_small_synthetic_case_within_two_percent(
         air_extinction: [0.6123, 0.9345, 1.1021],
     };
     let spec = small_spec(truth);
-    // Starts refined on 800 of the few thousand cloud pixels, then the best polished on all.
+    // The first start refined on all of the few thousand cloud pixels, the second on 800 (and
+    // polished on all if it ends in another basin and beats the first there).
     let search = SearchConfig {
         comparison: Comparison::Histograms,
         refine_coarse_pixels: 800,
