@@ -310,7 +310,7 @@ const BENCH_CONFIGS: [&str; 22] = [
     "histograms, one refinement start",
     "histograms, refine tolerance 1e-7",
     "histograms, air scan on every pixel",
-    "histograms, later starts on 8k pixels first",
+    "histograms, later starts on 8k",
     "histograms, GA on 4k pixels",
     "histograms, GA on unmerged samples",
     "histograms, no early ray exit",
@@ -460,7 +460,7 @@ fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
         "histograms, view step 0.25" => job.precompute.view.step = 0.25,
         "histograms, refine on 12k pixels" => job.search.refine_pixels = 12_000,
         "histograms, one refinement start" => job.search.refine_starts = 1,
-        "histograms, later starts on 8k pixels first" => job.search.refine_coarse_pixels = 8_000,
+        "histograms, later starts on 8k" => job.search.refine_coarse_pixels = 8_000,
         "histograms, refine tolerance 1e-7" => job.search.refine_tolerance = 1e-7,
         "histograms, air scan on every pixel" => {
             job.search.refine_air_scan_pixels = 0;
