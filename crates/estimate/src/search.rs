@@ -693,11 +693,7 @@ pub fn search(
                     spent_total,
                 );
                 spent_total += refined.evaluations;
-                if winner
-                    .as_ref()
-                    .is_none_or(|w| refined.distance < w.distance)
-                {
-                    winner = Some(refined);
+                if keep_closer(&mut winner, refined) {
                     winner_on_coarse = None;
                 }
                 continue;
@@ -758,11 +754,7 @@ pub fn search(
                     spent_total,
                 );
                 spent_total += polished.evaluations;
-                if winner
-                    .as_ref()
-                    .is_none_or(|w| polished.distance < w.distance)
-                {
-                    winner = Some(polished);
+                if keep_closer(&mut winner, polished) {
                     winner_on_coarse = None;
                 }
             }
@@ -828,6 +820,18 @@ struct Refined {
     evaluations: usize,
     /// The transport distance at `genes`.
     distance: f64,
+}
+
+/// Makes `refined` the winner when there is none or it is closer to the photo; returns whether
+/// it did.
+fn keep_closer(winner: &mut Option<Refined>, refined: Refined) -> bool {
+    let closer = winner
+        .as_ref()
+        .is_none_or(|w| refined.distance < w.distance);
+    if closer {
+        *winner = Some(refined);
+    }
+    closer
 }
 
 /// One stage of the refinement: on how many pixels, for how many evaluations, from how large a
