@@ -148,6 +148,11 @@ pub(crate) fn march_interval(
     true
 }
 
+/// How far inside the box (in voxels) both ends of a line must lie for
+/// [`line_density_depth_along`] to skip clipping it: enough that rounding cannot put a clip
+/// point inside `[0, length]`.
+const CLEAR_OF_FACE: f64 = 1e-6;
+
 /// The exact density depth `integral_0^length rho(origin + s * direction) ds` of the trilinear
 /// density along a straight line (unit `direction`).
 ///
@@ -156,6 +161,53 @@ pub(crate) fn march_interval(
 /// polynomial of `s`; two-point Gauss-Legendre is exact for cubics, so integrating each piece
 /// with it, both nodes evaluated from the cell's eight corners, is exact up to rounding.
 pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, length: f64) -> f64 {
+    line_density_depth_along(grid, origin, &LineSlope::new(grid, direction), length)
+}
+
+/// A direction in the coordinates of [`line_density_depth`]'s walk, with what the walk divides
+/// by, computed once for the many lines that share a direction (a sun's, say).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct LineSlope {
+    /// The direction divided by the voxel size: the change of the centre-lattice coordinates
+    /// per unit of length.
+    slope: DVec3,
+    /// `1 / slope` per axis, 0 where that is not finite (the line never leaves its cell there).
+    inverse: [f64; 3],
+    /// The voxel size it was made for.
+    voxel_size: DVec3,
+}
+
+impl LineSlope {
+    pub(crate) fn new(grid: &DensityGrid, direction: DVec3) -> Self {
+        let slope = direction / grid.voxel_size();
+        let inverse = [0, 1, 2].map(|axis| {
+            let d = slope[axis];
+            if d != 0.0 && (1.0 / d).is_finite() {
+                1.0 / d
+            } else {
+                0.0
+            }
+        });
+        Self {
+            slope,
+            inverse,
+            voxel_size: grid.voxel_size(),
+        }
+    }
+
+    /// Whether it was made for a grid of `grid`'s voxel size.
+    pub(crate) fn fits(&self, grid: &DensityGrid) -> bool {
+        self.voxel_size == grid.voxel_size()
+    }
+}
+
+/// [`line_density_depth`] for a precomputed [`LineSlope`] (the same bits).
+pub(crate) fn line_density_depth_along(
+    grid: &DensityGrid,
+    origin: DVec3,
+    line: &LineSlope,
+    length: f64,
+) -> f64 {
     if length.is_nan() || length <= 0.0 {
         return 0.0;
     }
@@ -163,35 +215,45 @@ pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, l
     // Coordinates in which the voxel centres sit at integers: cell (i, j, k) spans [i, i + 1]
     // on each axis, and the grid's box is [-0.5, n - 0.5].
     let start = grid.grid_from_world(origin) - DVec3::splat(0.5);
-    let slope = direction / grid.voxel_size();
+    let slope = line.slope;
     let (mut s_min, mut s_max) = (0.0f64, length);
-    for axis in 0..3 {
-        let (c, d) = (start[axis], slope[axis]);
-        let (lo, hi) = (-0.5, dims[axis] as f64 - 0.5);
-        if d == 0.0 {
-            if !(lo..=hi).contains(&c) {
-                return 0.0;
+    // A line whose both ends lie inside the box, clear of its faces, needs no clipping: the
+    // clip would give exactly [0, length].
+    let end = start + slope * length;
+    let inside = (0..3).all(|axis| {
+        let (lo, hi) = (
+            -0.5 + CLEAR_OF_FACE,
+            dims[axis] as f64 - 0.5 - CLEAR_OF_FACE,
+        );
+        start[axis].min(end[axis]) >= lo && start[axis].max(end[axis]) <= hi
+    });
+    if !inside {
+        for axis in 0..3 {
+            let (c, d) = (start[axis], slope[axis]);
+            let (lo, hi) = (-0.5, dims[axis] as f64 - 0.5);
+            if d == 0.0 {
+                if !(lo..=hi).contains(&c) {
+                    return 0.0;
+                }
+                continue;
             }
-            continue;
+            let (a, b) = ((lo - c) / d, (hi - c) / d);
+            s_min = s_min.max(a.min(b));
+            s_max = s_max.min(a.max(b));
         }
-        let (a, b) = ((lo - c) / d, (hi - c) / d);
-        s_min = s_min.max(a.min(b));
-        s_max = s_max.min(a.max(b));
-    }
-    if s_min.is_nan() || s_max.is_nan() || s_max <= s_min {
-        return 0.0;
+        if s_min.is_nan() || s_max.is_nan() || s_max <= s_min {
+            return 0.0;
+        }
     }
     let entry = start + slope * s_min;
     let mut cell = [0isize; 3];
     let mut next = [f64::INFINITY; 3];
-    let mut inverse = [0.0f64; 3];
+    let inverse = line.inverse;
     for axis in 0..3 {
         let c = entry[axis].clamp(-0.5, dims[axis] as f64 - 0.5);
         cell[axis] = c.floor() as isize;
         let d = slope[axis];
-        // A slope too small to invert never leaves its cell along this axis.
-        if d != 0.0 && (1.0 / d).is_finite() {
-            inverse[axis] = 1.0 / d;
+        if inverse[axis] != 0.0 {
             let boundary = if d > 0.0 {
                 cell[axis] as f64 + 1.0
             } else {

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use crate::{
     LightpathError, Medium,
-    march::{line_density_depth, march_interval},
+    march::{LineSlope, line_density_depth, line_density_depth_along, march_interval},
 };
 
 /// How finely [`SunDepth`] samples the light's paths.
@@ -55,6 +55,8 @@ pub struct SunDepth {
     top: f64,
     spacing: f64,
     near_field: f64,
+    /// The sun direction's slope in the grid, for the near field's line integrals.
+    near_line: Option<LineSlope>,
     rays: [usize; 2],
     /// Per ray, `rays[1]` consecutive rays per step along `axis_a`.
     ray_spans: Vec<RaySpan>,
@@ -211,6 +213,7 @@ impl SunDepth {
             top,
             spacing,
             near_field,
+            near_line: Some(LineSlope::new(grid, direction)),
             rays,
             ray_spans,
             points,
@@ -226,6 +229,7 @@ impl SunDepth {
             top: 0.0,
             spacing,
             near_field: 1.0,
+            near_line: None,
             rays: [0, 0],
             ray_spans: Vec::new(),
             points: Vec::new(),
@@ -314,7 +318,12 @@ impl SunDepth {
         if self.near_field <= 0.0 {
             return self.at(point);
         }
-        let near = line_density_depth(grid, point, self.direction, self.near_field);
+        let near = match &self.near_line {
+            Some(line) if line.fits(grid) => {
+                line_density_depth_along(grid, point, line, self.near_field)
+            }
+            _ => line_density_depth(grid, point, self.direction, self.near_field),
+        };
         near + self.at(point + self.direction * self.near_field)
     }
 
