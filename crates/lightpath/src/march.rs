@@ -148,6 +148,29 @@ pub(crate) fn march_interval(
     true
 }
 
+/// The part `[s_min, s_max]` of `[0, length]` where `start + s * slope` (centre-lattice
+/// coordinates) lies in the grid's box `[-0.5, n - 0.5]^3`; `None` when it misses the box.
+fn clip_to_box(dims: [usize; 3], start: DVec3, slope: DVec3, length: f64) -> Option<(f64, f64)> {
+    let (mut s_min, mut s_max) = (0.0f64, length);
+    for axis in 0..3 {
+        let (c, d) = (start[axis], slope[axis]);
+        let (lo, hi) = (-0.5, dims[axis] as f64 - 0.5);
+        if d == 0.0 {
+            if !(lo..=hi).contains(&c) {
+                return None;
+            }
+            continue;
+        }
+        let (a, b) = ((lo - c) / d, (hi - c) / d);
+        s_min = s_min.max(a.min(b));
+        s_max = s_max.min(a.max(b));
+    }
+    if s_min.is_nan() || s_max.is_nan() || s_max <= s_min {
+        return None;
+    }
+    Some((s_min, s_max))
+}
+
 /// How far inside the box (in voxels) both ends of a line must lie for
 /// [`line_density_depth_along`] to skip clipping it: enough that rounding cannot put a clip
 /// point inside `[0, length]`.
@@ -216,7 +239,6 @@ pub(crate) fn line_density_depth_along(
     // on each axis, and the grid's box is [-0.5, n - 0.5].
     let start = grid.grid_from_world(origin) - DVec3::splat(0.5);
     let slope = line.slope;
-    let (mut s_min, mut s_max) = (0.0f64, length);
     // A line whose both ends lie inside the box, clear of its faces, needs no clipping: the
     // clip would give exactly [0, length].
     let end = start + slope * length;
@@ -227,24 +249,14 @@ pub(crate) fn line_density_depth_along(
         );
         start[axis].min(end[axis]) >= lo && start[axis].max(end[axis]) <= hi
     });
-    if !inside {
-        for axis in 0..3 {
-            let (c, d) = (start[axis], slope[axis]);
-            let (lo, hi) = (-0.5, dims[axis] as f64 - 0.5);
-            if d == 0.0 {
-                if !(lo..=hi).contains(&c) {
-                    return 0.0;
-                }
-                continue;
-            }
-            let (a, b) = ((lo - c) / d, (hi - c) / d);
-            s_min = s_min.max(a.min(b));
-            s_max = s_max.min(a.max(b));
+    let (s_min, s_max) = if inside {
+        (0.0, length)
+    } else {
+        match clip_to_box(dims, start, slope, length) {
+            Some(range) => range,
+            None => return 0.0,
         }
-        if s_min.is_nan() || s_max.is_nan() || s_max <= s_min {
-            return 0.0;
-        }
-    }
+    };
     let entry = start + slope * s_min;
     let mut cell = [0isize; 3];
     let mut next = [f64::INFINITY; 3];
@@ -299,4 +311,39 @@ pub(crate) fn line_density_depth_along(
         }
     }
     depth
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(4096))]
+        /// What the walk's shortcut relies on: where both ends of a line lie inside the box by
+        /// at least CLEAR_OF_FACE, clipping gives exactly [0, length].
+        #[test]
+        fn a_line_clear_of_the_faces_clips_to_itself(
+            from in (-0.499_999f64..6.499_999, -0.499_999f64..2.499_999, -0.499_999f64..10.499_999),
+            to in (-0.499_999f64..6.499_999, -0.499_999f64..2.499_999, -0.499_999f64..10.499_999),
+            tiny in any::<bool>(),
+            length in 1e-9f64..3.0,
+        ) {
+            // Both ends inside the box [-0.5, n - 0.5] of a 7 x 3 x 11 grid, some within 1e-6.
+            let dims = [7, 3, 11];
+            let start = DVec3::new(from.0, from.1, from.2);
+            let mut to = DVec3::new(to.0, to.1, to.2);
+            if tiny {
+                to = start + (to - start) * 1e-9;
+            }
+            let slope = (to - start) / length;
+            let end = start + slope * length;
+            let clear = (0..3).all(|axis| {
+                let (lo, hi) = (-0.5 + CLEAR_OF_FACE, dims[axis] as f64 - 0.5 - CLEAR_OF_FACE);
+                start[axis].min(end[axis]) >= lo && start[axis].max(end[axis]) <= hi
+            });
+            prop_assume!(clear);
+            prop_assert_eq!(clip_to_box(dims, start, slope, length), Some((0.0, length)));
+        }
+    }
 }
