@@ -231,6 +231,29 @@ const PARALLEL_BINNING_PIXELS: usize = 8192;
 /// (every 3rd) 1.97 ms instead of 2.16 ms; the estimate moves by less than 1e-4.
 pub const AIR_SCAN_PIXELS: usize = 4000;
 
+/// The counts of `n` pixels that `bin(first, last, counts)` bins into four interleaved
+/// histograms: from [`PARALLEL_BINNING_PIXELS`] on in two halves at once, since the three
+/// channels alone would keep two cores busy only two thirds of the time. Integer counts, so the
+/// sum does not depend on the split.
+fn count_in_halves(
+    n: usize,
+    bin: impl Fn(usize, usize, &mut [[u32; 256]; 4]) + Sync,
+) -> [[u32; 256]; 4] {
+    let mut counts = [[0u32; 256]; 4];
+    if n >= PARALLEL_BINNING_PIXELS {
+        let mut upper = [[0u32; 256]; 4];
+        rayon::join(|| bin(0, n / 2, &mut counts), || bin(n / 2, n, &mut upper));
+        for (total, half) in counts.iter_mut().zip(&upper) {
+            for (t, h) in total.iter_mut().zip(half) {
+                *t += h;
+            }
+        }
+    } else {
+        bin(0, n, &mut counts);
+    }
+    counts
+}
+
 /// The normalised cumulative histogram at codes 0..=254 of `n` pixels binned into four
 /// interleaved histograms.
 fn cumulative_of(counts: &[[u32; 256]; 4], n: usize) -> [f64; 255] {
@@ -474,21 +497,38 @@ impl TransportObjective {
                 }
             }
         };
-        let mut counts = [[0u32; 256]; 4];
-        if n >= PARALLEL_BINNING_PIXELS {
-            // Two halves at once: the three channels alone would keep two cores busy only two
-            // thirds of the time. Integer counts, so the sum does not depend on the split.
-            let mut upper = [[0u32; 256]; 4];
-            rayon::join(|| bin(0, n / 2, &mut counts), || bin(n / 2, n, &mut upper));
-            for (total, half) in counts.iter_mut().zip(&upper) {
-                for (t, h) in total.iter_mut().zip(half) {
-                    *t += h;
-                }
+        cumulative_of(&count_in_halves(n, bin), n)
+    }
+
+    /// [`TransportObjective::render_cdf`] with hard bins and the sky scaled by `sky_scale`, the
+    /// same values bin for bin, from each pixel's own radiance `own` (the cloud's, without the
+    /// sky seen through it: `sun (albedo A + ambient B)`) and the cloud's `transmittance`.
+    fn scaled_cdf(
+        &self,
+        own: &[f32],
+        transmittance: &[f32],
+        channel: usize,
+        air_extinction: f64,
+        sky_scale: f64,
+    ) -> [f64; 255] {
+        let sky = &self.sky[channel];
+        let sky_scale = sky_scale as f32;
+        let air = (-air_extinction * self.air_distance).exp() as f32;
+        let n = sky.len().min(own.len()).min(transmittance.len());
+        let bin = |first: usize, last: usize, counts: &mut [[u32; 256]; 4]| {
+            let pixels = sky[first..last]
+                .iter()
+                .zip(&own[first..last])
+                .zip(&transmittance[first..last]);
+            for (i, ((&sky, &own), &transmittance)) in pixels.enumerate() {
+                // CloudTerms::cloud_radiance and seen_radiance, operation for operation.
+                let sky = sky * sky_scale;
+                let cloud = own + sky * transmittance;
+                let linear = cloudfit_integrator::seen_through_air(cloud, sky, air);
+                counts[(first + i) & 3][usize::from(cloudfit_histogram::srgb_code(linear))] += 1;
             }
-        } else {
-            bin(0, n, &mut counts);
-        }
-        cumulative_of(&counts, n)
+        };
+        cumulative_of(&count_in_halves(n, bin), n)
     }
 
     /// The blur width (code values) that one channel's distance uses at the given parameters:
@@ -536,9 +576,26 @@ impl TransportObjective {
             &self.sky[channel],
             &mut cloud,
         );
+        // With the sky's level free, the cloud's own radiance (the sky seen through it apart)
+        // too.
+        let own: Vec<f32> = if self.fit_sky_level && self.hard {
+            let (sun, albedo, ambient) = (
+                self.sun_color[channel] as f32,
+                albedo as f32,
+                ambient as f32,
+            );
+            (0..cloud.len())
+                .map(|i| sun * (albedo * terms.sun[i] + ambient * terms.ambient[i]))
+                .collect()
+        } else {
+            Vec::new()
+        };
         let mut f = |air: f64, sky_scale: f64| {
             if sky_scale == 1.0 && self.hard {
                 let cdf = self.cloud_cdf(&cloud, channel, air, 1);
+                self.blurred_channel_distance(&cdf, channel).0
+            } else if self.hard && !own.is_empty() {
+                let cdf = self.scaled_cdf(&own, &terms.transmittance, channel, air, sky_scale);
                 self.blurred_channel_distance(&cdf, channel).0
             } else {
                 self.channel_distance_scaled(
@@ -723,6 +780,17 @@ mod tests {
             let fast = objective.cloud_cdf(&cloud, 1, air, 1);
             let full = objective.render_cdf(&terms, 0.6, 0.2, 1, air, 1.0, &mut scratch);
             assert_eq!(fast, full, "air {air}");
+            // The sky's level moved: from the cloud's own radiance and its transmittance.
+            let own: Vec<f32> = (0..n)
+                .map(|i| 0.9f32 * (0.6f32 * terms.sun[i] + 0.2f32 * terms.ambient[i]))
+                .collect();
+            for scale in [0.985, 1.0, 1.0071, 1.015] {
+                assert_eq!(
+                    objective.scaled_cdf(&own, &terms.transmittance, 1, air, scale),
+                    objective.render_cdf(&terms, 0.6, 0.2, 1, air, scale, &mut scratch),
+                    "air {air} scale {scale}"
+                );
+            }
             // Every third pixel: the histogram of an objective that holds only those.
             let every_third = |v: &[f32]| v.iter().step_by(3).copied().collect::<Vec<f32>>();
             let sky = every_third(&objective.sky[1]);
