@@ -221,6 +221,11 @@ pub(crate) fn air_search_case(seed: u64, n: usize) -> (CloudTerms, Vec<f32>) {
     (terms, sky)
 }
 
+/// Width to which [`TransportObjective::best_air`] brackets the sky's relative level when
+/// [`TransportObjective::fit_sky_level`] lets it float (1e-6 before the fourth session; an 8-bit
+/// sky fixes its level only to about 0.5 %).
+pub const SKY_LEVEL_TOLERANCE: f64 = 1e-4;
+
 /// From this many pixels on, [`TransportObjective`] bins a histogram in two halves in parallel.
 const PARALLEL_BINNING_PIXELS: usize = 8192;
 
@@ -645,15 +650,18 @@ impl TransportObjective {
             // 1.5 % and keep what matches best.
             let mut scale = 1.0;
             for _ in 0..2 {
-                let (s, d) = golden(1.0 - SKY_LEVEL_RANGE, 1.0 + SKY_LEVEL_RANGE, 1e-6, |s| {
-                    f(best.0, s)
-                });
+                let (s, d) = golden(
+                    1.0 - SKY_LEVEL_RANGE,
+                    1.0 + SKY_LEVEL_RANGE,
+                    SKY_LEVEL_TOLERANCE,
+                    |s| f(best.0, s),
+                );
                 if d < best.1 {
                     best.1 = d;
                     scale = s;
                 }
                 let (lo, hi) = bracket(best.0, 0.05, 0.0, self.air_max);
-                let (air, d) = golden(lo, hi, 1e-6, |air| f(air, scale));
+                let (air, d) = golden(lo, hi, AIR_TOLERANCE, |air| f(air, scale));
                 if d < best.1 {
                     best = (air, d);
                 }
