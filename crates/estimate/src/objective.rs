@@ -39,6 +39,37 @@ impl AirSearch {
     }
 }
 
+/// The cloud's radiance (eq. 1, before the air) of every pixel of `terms` in one channel, in
+/// front of that channel's `sky`: what every try of an air search passes through the air.
+pub(crate) fn channel_cloud_radiances(
+    terms: &CloudTerms,
+    sun_color: [f64; 3],
+    sky: &[Vec<f32>; 3],
+    albedo: f64,
+    ambient: f64,
+    channel: usize,
+) -> Vec<f32> {
+    let mut cloud = Vec::new();
+    terms.cloud_radiances_into(
+        sun_color[channel] as f32,
+        albedo as f32,
+        ambient as f32,
+        &sky[channel],
+        &mut cloud,
+    );
+    cloud
+}
+
+/// Every how many of `n` pixels an air scan bins one, so that at least `scan_pixels` are binned
+/// (1, all of them, when `scan_pixels` is 0 or `n` is under twice it).
+pub(crate) fn scan_stride(n: usize, scan_pixels: usize) -> usize {
+    if scan_pixels == 0 || n < 2 * scan_pixels {
+        1
+    } else {
+        n / scan_pixels
+    }
+}
+
 /// What a channel's render histogram is scored by against the photo's (higher is better).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub enum Metric {
@@ -110,14 +141,8 @@ impl Objective {
         air_extinction: f64,
     ) -> f64 {
         let mut counts = [0u32; 256];
-        let mut cloud = Vec::new();
-        terms.cloud_radiances_into(
-            self.sun_color[channel] as f32,
-            albedo as f32,
-            ambient as f32,
-            &self.sky[channel],
-            &mut cloud,
-        );
+        let cloud =
+            channel_cloud_radiances(terms, self.sun_color, &self.sky, albedo, ambient, channel);
         self.channel_l1(&cloud, channel, air_extinction, 1, &mut counts)
     }
 
@@ -130,20 +155,10 @@ impl Objective {
     ) -> (f64, f64) {
         let mut counts = [0u32; 256];
         // The cloud's radiance does not depend on the air: compute it once for every try.
-        let mut cloud = Vec::new();
-        terms.cloud_radiances_into(
-            self.sun_color[channel] as f32,
-            albedo as f32,
-            ambient as f32,
-            &self.sky[channel],
-            &mut cloud,
-        );
-        let n = self.sky[channel].len();
-        let stride = if self.air.refine_iterations > 0
-            && self.air.scan_pixels > 0
-            && n >= 2 * self.air.scan_pixels
-        {
-            n / self.air.scan_pixels
+        let cloud =
+            channel_cloud_radiances(terms, self.sun_color, &self.sky, albedo, ambient, channel);
+        let stride = if self.air.refine_iterations > 0 {
+            scan_stride(self.sky[channel].len(), self.air.scan_pixels)
         } else {
             1
         };

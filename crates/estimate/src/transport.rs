@@ -341,11 +341,7 @@ impl TransportObjective {
 
     /// Every how many pixels the air scan bins one, for `n` pixels.
     fn air_scan_stride(&self, n: usize) -> usize {
-        if self.air_scan_pixels == 0 || n < 2 * self.air_scan_pixels {
-            1
-        } else {
-            n / self.air_scan_pixels
-        }
+        crate::objective::scan_stride(n, self.air_scan_pixels)
     }
 
     /// The earth mover's distance, in code values, between the photo's histogram and the
@@ -573,13 +569,13 @@ impl TransportObjective {
     ) -> (f64, f64) {
         // The cloud's radiance at the sky's own level does not depend on the air: compute it
         // once for every try at that level.
-        let mut cloud = Vec::new();
-        terms.cloud_radiances_into(
-            self.sun_color[channel] as f32,
-            albedo as f32,
-            ambient as f32,
-            &self.sky[channel],
-            &mut cloud,
+        let cloud = crate::objective::channel_cloud_radiances(
+            terms,
+            self.sun_color,
+            &self.sky,
+            albedo,
+            ambient,
+            channel,
         );
         // With the sky's level free, the cloud's own radiance (the sky seen through it apart)
         // too.
@@ -590,7 +586,7 @@ impl TransportObjective {
                 ambient as f32,
             );
             (0..cloud.len())
-                .map(|i| sun * (albedo * terms.sun[i] + ambient * terms.ambient[i]))
+                .map(|i| terms.own_radiance(i, sun, albedo, ambient))
                 .collect()
         } else {
             Vec::new()
@@ -790,7 +786,7 @@ mod tests {
             assert_eq!(fast, full, "air {air}");
             // The sky's level moved: from the cloud's own radiance and its transmittance.
             let own: Vec<f32> = (0..n)
-                .map(|i| 0.9f32 * (0.6f32 * terms.sun[i] + 0.2f32 * terms.ambient[i]))
+                .map(|i| terms.own_radiance(i, 0.9, 0.6, 0.2))
                 .collect();
             for scale in [0.985, 1.0, 1.0071, 1.015] {
                 assert_eq!(

@@ -58,8 +58,15 @@ impl CloudTerms {
         ambient: f32,
         sky: f32,
     ) -> f32 {
+        self.own_radiance(idx, sun_color, albedo, ambient) + sky * self.transmittance[idx]
+    }
+
+    /// The part of [`CloudTerms::cloud_radiance`] that the cloud scatters itself, without the
+    /// sky seen through it: `I_l (beta A_p + I_m B_p)`. Adding `sky * transmittance` to it gives
+    /// `cloud_radiance` bit for bit.
+    #[inline]
+    pub fn own_radiance(&self, idx: usize, sun_color: f32, albedo: f32, ambient: f32) -> f32 {
         sun_color * (albedo * self.sun[idx] + ambient * self.ambient[idx])
-            + sky * self.transmittance[idx]
     }
 
     /// [`CloudTerms::cloud_radiance`] of every covered pixel, in front of `sky` (one value per
