@@ -200,8 +200,9 @@ pub struct TransportObjective {
 }
 
 /// Width to which [`TransportObjective::best_air`]'s golden-section search brackets the air
-/// extinction (1e-6 before the fourth session: five more histograms a channel and step, and
-/// the same estimates to 0.03 % on `cargo xtask validate --only mask --compare histograms`).
+/// extinction (1e-6 before the fourth session, about five more histograms a channel and step).
+/// With it and 5 golden-section iterations in the genetic search (8 before), the worst error of
+/// `cargo xtask validate --only mask --compare histograms` went 0.027 -> 0.044 %.
 pub const AIR_TOLERANCE: f64 = 1e-5;
 
 /// For the air searches' tests: `n` pixels of random cloud terms (seeded) in front of a sky that
@@ -233,7 +234,8 @@ const PARALLEL_BINNING_PIXELS: usize = 8192;
 /// [`crate::AirSearch::scan_pixels`]. On the paper-scale case (`cargo bench -p
 /// cloudfit-estimate`, one run) a refinement step's air search over the 28 500 cloud pixels
 /// (every 7th scanned) takes 4.56 ms instead of 5.75 ms, a genetic individual's over 12 000
-/// (every 3rd) 1.97 ms instead of 2.16 ms; the estimate moves by less than 1e-4.
+/// (every 3rd) 1.97 ms instead of 2.16 ms. The bench case's worst parameter error is 0.013 %
+/// with the subset scans and 0.007 % without (`cargo xtask bench`).
 pub const AIR_SCAN_PIXELS: usize = 4000;
 
 /// The counts of `n` pixels that `bin(first, last, counts)` bins into four interleaved
