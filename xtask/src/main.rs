@@ -295,7 +295,7 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
 /// The configurations `cargo xtask bench` measures, each a change to the default estimate of
 /// the bench's case (`input`: the case as written; `hidden`: its scene without the sun's
 /// direction; `padded`: its volume in a grid twice as large on each axis, empty around it).
-const BENCH_CONFIGS: [&str; 22] = [
+const BENCH_CONFIGS: [&str; 23] = [
     "pixels (default)",
     "pixels, fit view step 0.125",
     "pixels, fit view step 0.5",
@@ -305,6 +305,7 @@ const BENCH_CONFIGS: [&str; 22] = [
     "pixels, no empty-space skipping",
     "pixels, no early exit in the render",
     "histograms",
+    "histograms, final render marched again",
     "histograms, view step 0.25",
     "histograms, refine on 12k pixels",
     "histograms, one refinement start",
@@ -457,6 +458,9 @@ fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
         "pixels, fit view step 0.125" => job.search.sun.fit_view_step = 0.125,
         "pixels, fit view step 0.5" => job.search.sun.fit_view_step = 0.5,
         "pixels, 30k fit pixels" => job.search.sun.final_pixels = 30_000,
+        "histograms, final render marched again" => {
+            job.precompute.final_render_from_samples = false;
+        }
         "histograms, view step 0.25" => job.precompute.view.step = 0.25,
         "histograms, refine on 12k pixels" => job.search.refine_pixels = 12_000,
         "histograms, one refinement start" => job.search.refine_starts = 1,

@@ -453,7 +453,17 @@ pub fn run_estimate(
         )?;
         &resized_stage
     };
-    let image = full_stage.render(&sun_depth, &result.params, &job.precompute.render)?;
+    // The histogram search's samples are every pixel's light paths at the photo's size: when
+    // they were marched at the render's step, the render is theirs.
+    let from_samples = job.precompute.final_render_from_samples
+        && !match_pixels
+        && (full_w, full_h) == (w, h)
+        && job.precompute.view.step == job.precompute.render.step;
+    let image = if from_samples {
+        stage.render_samples(&sun_depth, &samples, &result.params, &job.precompute.render)?
+    } else {
+        full_stage.render(&sun_depth, &result.params, &job.precompute.render)?
+    };
     timings.final_render = t.elapsed().as_secs_f64();
     // The pixel fit saw only its pixels: report eq. 5 of the final render against the photo,
     // each over its own cloud pixels.

@@ -24,6 +24,11 @@ pub struct PrecomputeConfig {
     pub view: ViewConfig,
     /// The estimate's final full-quality render.
     pub render: RenderConfig,
+    /// Make the final render from the search's view samples when they hold its light paths (all
+    /// pixels, marched at the render's step, at the photo's size): the same segments and sun
+    /// depths, so no ray is marched again ([`cloudfit_integrator::render_samples`]); `false`
+    /// marches every ray again.
+    pub final_render_from_samples: bool,
 }
 
 impl Default for PrecomputeConfig {
@@ -34,6 +39,7 @@ impl Default for PrecomputeConfig {
             sun: SunDepthConfig::default(),
             view: ViewConfig { step: 0.125 },
             render: RenderConfig::default(),
+            final_render_from_samples: true,
         }
     }
 }
@@ -166,6 +172,31 @@ impl<'a> Stage<'a> {
             air_distance: self.air_distance,
         };
         render(&setup, params, config).map_err(|e| EstimateError::Setup(e.to_string()))
+    }
+
+    /// [`Stage::render`]'s image from `samples`, which must be this stage's view samples of
+    /// every pixel under `sun_depth` at `config.step` ([`cloudfit_integrator::render_samples`]).
+    ///
+    /// # Errors
+    /// [`EstimateError::Setup`] for bad parameters or light, or samples of another size.
+    pub fn render_samples(
+        &self,
+        sun_depth: &SunDepth,
+        samples: &ViewSamples,
+        params: &Params,
+        config: &RenderConfig,
+    ) -> Result<Image, EstimateError> {
+        let medium = self.medium();
+        let setup = Setup {
+            medium: &medium,
+            sun_depth,
+            camera: &self.camera,
+            sun_color: self.sun_color,
+            sky: &self.sky,
+            air_distance: self.air_distance,
+        };
+        cloudfit_integrator::render_samples(&setup, samples, params, config)
+            .map_err(|e| EstimateError::Setup(e.to_string()))
     }
 
     /// The sky radiance behind every pixel, row major.

@@ -3,7 +3,7 @@
 use cloudfit_lightpath::ViewSamples;
 use rayon::prelude::*;
 
-use crate::attenuated_mass;
+use crate::{RayTerms, ambient_and_transmittance};
 
 /// Stop summing a ray's single scattering once its view transmittance at the current extinction
 /// falls below this. What is left out is at most `EARLY_EXIT_TRANSMITTANCE / extinction` of
@@ -317,16 +317,37 @@ impl<'a> Evaluator<'a> {
     /// term still 0.
     fn closed_form_terms(&self, extinction: f64) -> CloudTerms {
         let n = self.len();
-        let view_depth = |idx: usize| self.samples.view_depths()[self.cloud_index(idx)];
-        CloudTerms {
+        let mut terms = CloudTerms {
             extinction,
             sun: vec![0.0; n],
-            ambient: (0..n)
-                .map(|idx| attenuated_mass(extinction, view_depth(idx)) as f32)
-                .collect(),
-            transmittance: (0..n)
-                .map(|idx| (-extinction * view_depth(idx)).exp() as f32)
-                .collect(),
+            ambient: vec![0.0; n],
+            transmittance: vec![0.0; n],
+        };
+        terms
+            .ambient
+            .par_iter_mut()
+            .zip(terms.transmittance.par_iter_mut())
+            .enumerate()
+            .with_min_len(2048)
+            .for_each(|(idx, (ambient, transmittance))| {
+                let view_depth = self.samples.view_depths()[self.cloud_index(idx)];
+                let (a, t) = ambient_and_transmittance(extinction, view_depth);
+                (*ambient, *transmittance) = (a as f32, t as f32);
+            });
+        terms
+    }
+
+    /// The terms of eq. 1 of covered pixel `idx` at `extinction`, in f64 as [`crate::ray_terms`]
+    /// gives them for a marched ray (the view depth is the whole ray's).
+    pub fn ray_terms(&self, idx: usize, extinction: f64) -> RayTerms {
+        let cloud_idx = self.cloud_index(idx);
+        let view_depth = self.samples.view_depths()[cloud_idx];
+        let (ambient, transmittance) = ambient_and_transmittance(extinction, view_depth);
+        RayTerms {
+            sun: sun_term(self.samples, cloud_idx, extinction, self.config.early_exit),
+            ambient,
+            transmittance,
+            view_depth,
         }
     }
 
@@ -351,8 +372,8 @@ impl<'a> Evaluator<'a> {
                 let cloud_idx = self.cloud_index(idx);
                 let view_depth = self.samples.view_depths()[cloud_idx];
                 *sun = sun_term(self.samples, cloud_idx, extinction, early_exit) as f32;
-                *ambient = attenuated_mass(extinction, view_depth) as f32;
-                *transmittance = (-extinction * view_depth).exp() as f32;
+                let (a, t) = ambient_and_transmittance(extinction, view_depth);
+                (*ambient, *transmittance) = (a as f32, t as f32);
             });
         terms
     }

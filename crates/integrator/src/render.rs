@@ -1,11 +1,13 @@
 //! The full-quality renderer: paper eq. 1-4 per pixel, marched at a fine step.
 
 use cloudfit_atmosphere::{Sky, through_air};
-use cloudfit_lightpath::{CLOUD_DEPTH_THRESHOLD, Camera, Medium, SunDepth};
+use cloudfit_lightpath::{CLOUD_DEPTH_THRESHOLD, Camera, Medium, SunDepth, ViewSamples};
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::{IntegratorError, Params, attenuated_mass, sun_segment};
+use crate::{
+    Evaluator, EvaluatorConfig, IntegratorError, Params, ambient_and_transmittance, sun_segment,
+};
 
 /// What a render needs besides the parameters: the cloud, its sun depths, the camera and the light.
 #[derive(Clone, Debug)]
@@ -187,12 +189,94 @@ pub fn ray_terms(
         // through e^(-kappa tau(T)), already below exit_transmittance; finish tau(T) coarsely.
         view_depth = view_depth.max(depth_limit);
     }
+    let (ambient, transmittance) = ambient_and_transmittance(extinction, view_depth);
     RayTerms {
         sun,
-        ambient: attenuated_mass(extinction, view_depth),
-        transmittance: (-extinction * view_depth).exp(),
+        ambient,
+        transmittance,
         view_depth,
     }
+}
+
+/// [`render`]'s image from view samples that hold the render's own light paths: `samples` made
+/// by [`ViewSamples::new`] with `setup`'s medium, camera and sun depth, marched at
+/// `config.step`. No ray is traced again: each cloud pixel's segments are integrated from the
+/// samples exactly as [`render`] integrates the segments it marches (the same march, the same
+/// sun depths, stored in f32), so the image agrees with [`render`]'s to about 1e-7 relative.
+/// A search keeps such samples anyway, and its final image then costs one evaluator pass.
+///
+/// `config.exit_transmittance` 0 sums every sample; otherwise a ray's sum stops at the
+/// evaluator's [`crate::EARLY_EXIT_TRANSMITTANCE`] (below the render's bound), and the view depth
+/// is always the whole ray's.
+///
+/// # Errors
+/// As [`render`], and [`IntegratorError::Setup`] when the samples are not of the camera's size.
+pub fn render_samples(
+    setup: &Setup<'_>,
+    samples: &ViewSamples,
+    params: &Params,
+    config: &RenderConfig,
+) -> Result<Image, IntegratorError> {
+    params.validate().map_err(IntegratorError::Params)?;
+    setup.validate()?;
+    if !(0.0..1.0).contains(&config.exit_transmittance) {
+        return Err(IntegratorError::Setup(format!(
+            "render exit transmittance {} must be in [0, 1)",
+            config.exit_transmittance
+        )));
+    }
+    let camera = setup.camera;
+    let (width, height) = (camera.width(), camera.height());
+    if (samples.width(), samples.height()) != (width, height) {
+        return Err(IntegratorError::Setup(format!(
+            "view samples of {}x{} pixels for a camera of {width}x{height}",
+            samples.width(),
+            samples.height()
+        )));
+    }
+    let sky_at = |pixel: usize| {
+        let (x, y) = (pixel % width, pixel / width);
+        setup.sky.radiance(x, y, camera.ray_direction(x, y))
+    };
+    let mut pixels: Vec<[f32; 3]> = (0..width * height)
+        .into_par_iter()
+        .with_min_len(1024)
+        .map(|pixel| sky_at(pixel).map(|v| v as f32))
+        .collect();
+    let mut cloud = vec![false; width * height];
+    let mut transmittance = vec![1.0f32; width * height];
+    let evaluator = Evaluator::new(
+        samples,
+        EvaluatorConfig {
+            early_exit: config.exit_transmittance > 0.0,
+            ..EvaluatorConfig::default()
+        },
+    );
+    let rendered: Vec<([f32; 3], f32)> = (0..samples.cloud_pixel_count())
+        .into_par_iter()
+        .with_min_len(64)
+        .map(|idx| {
+            let sky = sky_at(samples.cloud_pixels()[idx] as usize);
+            let terms = evaluator.ray_terms(idx, params.extinction);
+            let value = [0, 1, 2].map(|c| {
+                terms.radiance(params, c, setup.sun_color[c], sky[c], setup.air_distance) as f32
+            });
+            (value, terms.transmittance as f32)
+        })
+        .collect();
+    for (&pixel, (value, through)) in samples.cloud_pixels().iter().zip(rendered) {
+        let pixel = pixel as usize;
+        pixels[pixel] = value;
+        cloud[pixel] = true;
+        transmittance[pixel] = through;
+    }
+    Ok(Image {
+        width,
+        height,
+        pixels,
+        cloud,
+        transmittance,
+    })
 }
 
 /// Side of the square pixel tiles the renderer hands to its threads.

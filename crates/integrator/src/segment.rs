@@ -19,6 +19,25 @@ pub fn attenuated_mass(extinction: f64, mass: f64) -> f64 {
     mass * relative_attenuation(extinction * mass)
 }
 
+/// The closed-form terms of a view ray of density depth `view_depth` at `extinction`, from one
+/// exponential: `(attenuated_mass(extinction, view_depth), e^(-extinction * view_depth))`, the
+/// ambient term B_p and the transmittance E_p. Both are exact to a few ulp for every
+/// `extinction >= 0` and `view_depth >= 0` (the transmittance from `exp_m1` where the ambient
+/// term would cancel, from `exp` where the transmittance is small).
+#[inline]
+pub fn ambient_and_transmittance(extinction: f64, view_depth: f64) -> (f64, f64) {
+    let x = extinction * view_depth;
+    if x > 0.5 {
+        let transmittance = (-x).exp();
+        ((1.0 - transmittance) / extinction, transmittance)
+    } else if x.abs() < 1e-12 {
+        (view_depth * (1.0 - 0.5 * x), 1.0 - x)
+    } else {
+        let below_one = (-x).exp_m1();
+        (-below_one / extinction, 1.0 + below_one)
+    }
+}
+
 /// The single-scattering integral `integral rho e^(-kappa tau) e^(-kappa tau_s) dt` over one
 /// segment of constant density whose density mass is `mass`, entered at view density depth
 /// `view_depth`, along which the sun density depth runs linearly from `sun_start` to `sun_end`.
@@ -42,5 +61,30 @@ pub fn sun_segment(
         mass * (-exponent_start).exp() * relative_attenuation(change)
     } else {
         mass * (-(exponent_start + change)).exp() * relative_attenuation(-change)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_exponential_gives_both_closed_form_terms() {
+        for extinction in [0.0, 1e-9, 0.01, 0.3, 1.0, 7.0, 1e4] {
+            for view_depth in [0.0, 1e-6, 0.05, 0.49, 0.5, 0.51, 2.0, 40.0, 1e3] {
+                let (ambient, transmittance) = ambient_and_transmittance(extinction, view_depth);
+                let expected_ambient = attenuated_mass(extinction, view_depth);
+                let expected_transmittance = (-extinction * view_depth).exp();
+                let close = |a: f64, b: f64| (a - b).abs() <= 4.0 * f64::EPSILON * b.abs();
+                assert!(
+                    close(ambient, expected_ambient),
+                    "{extinction} {view_depth}: {ambient} against {expected_ambient}"
+                );
+                assert!(
+                    close(transmittance, expected_transmittance),
+                    "{extinction} {view_depth}: {transmittance} against {expected_transmittance}"
+                );
+            }
+        }
     }
 }

@@ -3,11 +3,12 @@
 use std::path::PathBuf;
 
 use cloudfit_estimate::{
-    Comparison, DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, SearchConfig, SynthSpec, compare,
-    run_estimate, synth_case, write_synth_case,
+    Comparison, DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, RenderJob, SearchConfig,
+    SynthSpec, compare, run_estimate, run_render, synth_case, write_synth_case,
 };
 use cloudfit_integrator::Params;
 use cloudfit_scene::SkySpec;
+use cloudfit_scene::read_exr;
 use glam::DVec3;
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -54,6 +55,29 @@ fn estimate(spec: &SynthSpec, search: SearchConfig, name: &str) -> Params {
         max_size: DEFAULT_MAX_SIZE,
     };
     let report = run_estimate(&job, &mut |_| {}).unwrap();
+    if report.comparison == "histograms" {
+        // The final image came from the search's view samples: it is the image that marching
+        // every ray again gives for the same parameters.
+        let marched = dir.join("marched.exr");
+        run_render(&RenderJob {
+            scene: job.scene.clone(),
+            params: job.out_dir.join("params.json"),
+            out: marched.clone(),
+            photo: Some(job.photo.clone()),
+            mask: job.mask.clone(),
+            render: PrecomputeConfig::default().render,
+        })
+        .unwrap();
+        let (_, _, reference) = read_exr(&marched).unwrap();
+        let (_, _, from_samples) = read_exr(&job.out_dir.join("render.exr")).unwrap();
+        let largest = reference.iter().flatten().fold(0.0f32, |m, &v| m.max(v));
+        for (a, b) in from_samples.iter().zip(&reference) {
+            for c in 0..3 {
+                let scale = b[c].max(1e-3 * largest);
+                assert!((a[c] - b[c]).abs() <= 2e-5 * scale, "{a:?} against {b:?}");
+            }
+        }
+    }
     for name in [
         "params.json",
         "render.png",

@@ -3,6 +3,7 @@
 
 mod closed_forms;
 mod extremes;
+mod from_samples;
 mod grazing;
 mod panels;
 mod properties;
