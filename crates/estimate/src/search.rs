@@ -2,7 +2,8 @@
 //! air search per channel for every individual, and a local refinement below the genes' grid.
 
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
 
 use cloudfit_histogram::ChannelHistogram;
@@ -288,34 +289,45 @@ impl<'a> TermCache<'a> {
 /// costs hundreds of exponentials.
 ///
 /// The panels hold the pixels of one subset: starts and rounds that compare the same pixels
-/// share them, and a refinement over other pixels empties the cache first.
+/// share them, and a refinement over other pixels empties the cache first. Starts refined at
+/// the same time over the same pixels share it too; a panel depends on its interval alone, so
+/// which start makes it does not change it.
 struct PanelCache {
     enabled: bool,
     /// The subset the panels cover (`None`: every cloud pixel).
-    subset: Option<Vec<u32>>,
-    panels: HashMap<i64, TermPanel>,
+    subset: Mutex<Option<Vec<u32>>>,
+    panels: Mutex<HashMap<i64, Arc<OnceLock<TermPanel>>>>,
+}
+
+/// The value behind `mutex`, also when a thread panicked while holding it (the caches it guards
+/// hold only finished entries).
+fn locked<T>(mutex: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    mutex
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 impl PanelCache {
     fn new(enabled: bool) -> Self {
         Self {
             enabled,
-            subset: None,
-            panels: HashMap::new(),
+            subset: Mutex::new(None),
+            panels: Mutex::new(HashMap::new()),
         }
     }
 
     /// Keeps the panels if they cover `subset`, else empties the cache for it.
-    fn cover(&mut self, subset: &Option<Vec<u32>>) {
-        if &self.subset != subset {
-            self.subset.clone_from(subset);
-            self.panels.clear();
+    fn cover(&self, subset: &Option<Vec<u32>>) {
+        let mut covered = locked(&self.subset);
+        if &*covered != subset {
+            covered.clone_from(subset);
+            locked(&self.panels).clear();
         }
     }
 
     /// The terms at `extinction`: from its panel (made on first use) when enabled and the
     /// extinction is positive, summed exactly otherwise.
-    fn terms(&mut self, evaluator: &Evaluator<'_>, extinction: f64) -> CloudTerms {
+    fn terms(&self, evaluator: &Evaluator<'_>, extinction: f64) -> CloudTerms {
         if !(self.enabled && extinction > 0.0 && extinction.is_finite()) {
             return evaluator.terms(extinction);
         }
@@ -330,10 +342,17 @@ impl PanelCache {
         } else if extinction > ends(index).1 {
             index += 1;
         }
-        let panel = self.panels.entry(index).or_insert_with(|| {
-            let (lo, hi) = ends(index);
-            evaluator.panel(lo, hi, PANEL_NODES)
-        });
+        let cell = locked(&self.panels).entry(index).or_default().clone();
+        let panel = match cell.get() {
+            Some(panel) => panel,
+            None => {
+                // Made without holding anything: a start never waits for another (two that
+                // need a new panel at once both make it, the same values).
+                let (lo, hi) = ends(index);
+                let made = evaluator.panel(lo, hi, PANEL_NODES);
+                cell.get_or_init(|| made)
+            }
+        };
         evaluator.terms_from_panel(panel, extinction)
     }
 }
@@ -608,18 +627,18 @@ pub fn search(
             simplex_scale: POLISH_SIMPLEX_SCALE,
         };
         let total_steps = config.refine_evaluations * rounds * starts.len();
-        let mut full_panels = PanelCache::new(config.evaluator.interpolate_extinction);
+        let full_panels = PanelCache::new(config.evaluator.interpolate_extinction);
         let mut winner: Option<Refined> = None;
         // The best distance over all pixels so far, for the history.
         let mut best_distance = f64::INFINITY;
         let mut spent_total = 0usize;
-        let mut run_stage = |stage: &RefineStage,
-                             mut refined: Refined,
-                             full_cache: &mut TermCache<'_>,
-                             panels: &mut PanelCache,
-                             best_distance: &mut f64,
-                             track: bool,
-                             spent_total: usize|
+        // One stage of one start, round after round; `report` gets each step's evaluations so
+        // far in the stage and its distance.
+        let run_stage = |stage: &RefineStage,
+                         mut refined: Refined,
+                         full_cache: &mut TermCache<'_>,
+                         panels: &PanelCache,
+                         report: &mut dyn FnMut(usize, f64)|
          -> Refined {
             for _ in 0..rounds {
                 let candidates = config.visibility_threshold.map(|threshold| {
@@ -634,7 +653,6 @@ pub fn search(
                         threshold,
                     )
                 });
-                let spent = spent_total + refined.evaluations;
                 let before = refined.evaluations;
                 refined = refine(
                     samples,
@@ -647,50 +665,142 @@ pub fn search(
                     refined.genes,
                     candidates.as_deref(),
                     panels,
-                    &mut |step, distance| {
-                        // Distances over a subset of the pixels are not the history's.
-                        if track {
-                            *best_distance = best_distance.min(distance);
-                        }
-                        history.push(HistoryEntry {
-                            seconds: start.elapsed().as_secs_f64(),
-                            generation: generation_count + spent + step,
-                            best: emd_similarity(*best_distance),
-                            mean: f64::NAN,
-                            phase: "refine",
-                        });
-                        progress(&Progress {
-                            phase: "refine",
-                            step: spent + step,
-                            total: total_steps,
-                            best: emd_similarity(*best_distance),
-                        });
-                    },
+                    &mut |step, distance| report(before + step, distance),
                 );
                 refined.evaluations += before;
             }
             refined
         };
-        let mut coarse_panels = PanelCache::new(config.evaluator.interpolate_extinction);
-        // The winner's distance over the coarse subset, refined there, once it is needed.
-        let mut winner_on_coarse: Option<f64> = None;
-        for (index, start_genes) in starts.into_iter().enumerate() {
-            let start_air = evaluate_full(start_genes, &mut full_cache).air_extinction;
-            let start = Refined {
-                genes: start_genes,
-                air_extinction: start_air,
+        let starts: Vec<Refined> = starts
+            .into_iter()
+            .map(|genes| Refined {
+                genes,
+                air_extinction: evaluate_full(genes, &mut full_cache).air_extinction,
                 evaluations: 0,
                 distance: f64::INFINITY,
-            };
+            })
+            .collect();
+        // Without coarse to fine the starts are independent: they are refined side by side
+        // (each one's steps are sequential, and two keep both cores busier than one's three
+        // channels), then taken in order, as one after the other would.
+        let side_by_side = !coarse && starts.len() > 1;
+        let mut starts = starts.into_iter();
+        if side_by_side {
+            let steps_done = AtomicUsize::new(0);
+            // The smallest distance so far, as the bits of a non-negative f64 (ordered alike).
+            let best_bits = AtomicU64::new(f64::INFINITY.to_bits());
+            let first = starts.next();
+            let others: Vec<Refined> = starts.by_ref().collect();
+            let mut outcomes: Vec<(Refined, Vec<StepRecord>)> = Vec::new();
+            std::thread::scope(|scope| {
+                let handles: Vec<_> = others
+                    .into_iter()
+                    .map(|refined| {
+                        let (run_stage, full_stage, steps_done, best_bits) =
+                            (&run_stage, &full_stage, &steps_done, &best_bits);
+                        let full_panels = &full_panels;
+                        scope.spawn(move || {
+                            // Each start compares its own visible pixels, when it chooses them.
+                            let own_panels = config
+                                .visibility_threshold
+                                .map(|_| PanelCache::new(config.evaluator.interpolate_extinction));
+                            let panels = own_panels.as_ref().unwrap_or(full_panels);
+                            let mut cache =
+                                TermCache::new(Evaluator::new(samples, config.evaluator));
+                            let mut steps = Vec::new();
+                            let refined = run_stage(
+                                full_stage,
+                                refined,
+                                &mut cache,
+                                panels,
+                                &mut |step, distance| {
+                                    steps.push((start.elapsed().as_secs_f64(), step, distance));
+                                    steps_done.fetch_add(1, Ordering::Relaxed);
+                                    best_bits.fetch_min(distance.to_bits(), Ordering::Relaxed);
+                                },
+                            );
+                            (refined, steps)
+                        })
+                    })
+                    .collect();
+                // The first start on this thread, which shows the progress of all.
+                if let Some(refined) = first {
+                    let mut steps = Vec::new();
+                    let refined = run_stage(
+                        &full_stage,
+                        refined,
+                        &mut full_cache,
+                        &full_panels,
+                        &mut |step, distance| {
+                            steps.push((start.elapsed().as_secs_f64(), step, distance));
+                            let done = steps_done.fetch_add(1, Ordering::Relaxed) + 1;
+                            let best = best_bits
+                                .fetch_min(distance.to_bits(), Ordering::Relaxed)
+                                .min(distance.to_bits());
+                            progress(&Progress {
+                                phase: "refine",
+                                step: done,
+                                total: total_steps,
+                                best: emd_similarity(f64::from_bits(best)),
+                            });
+                        },
+                    );
+                    outcomes.push((refined, steps));
+                }
+                for handle in handles {
+                    match handle.join() {
+                        Ok(outcome) => outcomes.push(outcome),
+                        Err(panic) => std::panic::resume_unwind(panic),
+                    }
+                }
+            });
+            // In the order of the starts: the same history and winner as one after the other.
+            for (refined, steps) in outcomes {
+                for (seconds, step, distance) in steps {
+                    best_distance = best_distance.min(distance);
+                    history.push(HistoryEntry {
+                        seconds,
+                        generation: generation_count + spent_total + step,
+                        best: emd_similarity(best_distance),
+                        mean: f64::NAN,
+                        phase: "refine",
+                    });
+                }
+                spent_total += refined.evaluations;
+                keep_closer(&mut winner, refined);
+            }
+        }
+        // A stage's steps into the history and the progress, `spent` evaluations into the
+        // refinement; `track`: its distances are over every pixel, the history's.
+        let mut log = |spent: usize, track: bool, step: usize, distance: f64| {
+            if track {
+                best_distance = best_distance.min(distance);
+            }
+            history.push(HistoryEntry {
+                seconds: start.elapsed().as_secs_f64(),
+                generation: generation_count + spent + step,
+                best: emd_similarity(best_distance),
+                mean: f64::NAN,
+                phase: "refine",
+            });
+            progress(&Progress {
+                phase: "refine",
+                step: spent + step,
+                total: total_steps,
+                best: emd_similarity(best_distance),
+            });
+        };
+        let coarse_panels = PanelCache::new(config.evaluator.interpolate_extinction);
+        // The winner's distance over the coarse subset, refined there, once it is needed.
+        let mut winner_on_coarse: Option<f64> = None;
+        for (index, start) in starts.enumerate() {
             let Some(best_so_far) = winner.as_ref().filter(|_| coarse && index > 0) else {
                 let refined = run_stage(
                     &full_stage,
                     start,
                     &mut full_cache,
-                    &mut full_panels,
-                    &mut best_distance,
-                    true,
-                    spent_total,
+                    &full_panels,
+                    &mut |step, distance| log(spent_total, true, step, distance),
                 );
                 spent_total += refined.evaluations;
                 if keep_closer(&mut winner, refined) {
@@ -702,10 +812,8 @@ pub fn search(
                 &coarse_stage,
                 start,
                 &mut full_cache,
-                &mut coarse_panels,
-                &mut best_distance,
-                false,
-                spent_total,
+                &coarse_panels,
+                &mut |step, distance| log(spent_total, false, step, distance),
             );
             spent_total += candidate.evaluations;
             // A start that ends near the winner found the same basin, which the winner has
@@ -730,10 +838,8 @@ pub fn search(
                             ..*best_so_far
                         },
                         &mut full_cache,
-                        &mut coarse_panels,
-                        &mut best_distance,
-                        false,
-                        spent_total,
+                        &coarse_panels,
+                        &mut |step, distance| log(spent_total, false, step, distance),
                     );
                     spent_total += scored.evaluations;
                     *winner_on_coarse.insert(scored.distance)
@@ -748,10 +854,8 @@ pub fn search(
                         ..candidate
                     },
                     &mut full_cache,
-                    &mut full_panels,
-                    &mut best_distance,
-                    true,
-                    spent_total,
+                    &full_panels,
+                    &mut |step, distance| log(spent_total, true, step, distance),
                 );
                 spent_total += polished.evaluations;
                 if keep_closer(&mut winner, polished) {
@@ -813,6 +917,10 @@ pub fn emd_similarity(distance: f64) -> f64 {
     1.0 / (1.0 + distance / 3.0)
 }
 
+/// One refinement step of a start refined beside others, for the history: seconds since the
+/// search began, evaluations into the stage, distance.
+type StepRecord = (f64, usize, f64);
+
 /// What the refinement found.
 struct Refined {
     genes: [f64; 3],
@@ -862,7 +970,7 @@ fn refine(
     stage: &RefineStage,
     start: [f64; 3],
     candidates: Option<&[u32]>,
-    panels: &mut PanelCache,
+    panels: &PanelCache,
     on_step: &mut dyn FnMut(usize, f64),
 ) -> Refined {
     let subset = match candidates {

@@ -219,3 +219,30 @@ fn estimates_the_sun_when_the_scene_hides_it() {
     assert_within_two_percent(&truth, &report.params);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_histogram_search_gives_the_same_estimate_on_any_thread_count() {
+    let truth = Params {
+        extinction: 0.3817,
+        albedo: 0.6423,
+        ambient: 0.1572,
+        air_extinction: [0.3311, 0.6932, 1.0817],
+    };
+    let spec = small_spec(truth);
+    // Two refinement starts, refined side by side.
+    let search = SearchConfig {
+        comparison: Comparison::Histograms,
+        refine_starts: 2,
+        ..SearchConfig::default_with_seed(9)
+    };
+    let on_threads = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| estimate(&spec, search.clone(), &format!("threads-{threads}")))
+    };
+    let one = on_threads(1);
+    assert_eq!(one, on_threads(3));
+    assert_within_two_percent(&truth, &one);
+}
