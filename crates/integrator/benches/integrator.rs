@@ -66,6 +66,9 @@ fn benches(c: &mut Criterion) {
     group.bench_function("evaluator terms, one new extinction", |b| {
         b.iter(|| evaluator.terms(black_box(0.42)))
     });
+    group.bench_function("evaluator panel, 7 nodes", |b| {
+        b.iter(|| evaluator.panel(black_box(0.4), 0.4 * PANEL_RATIO, PANEL_NODES))
+    });
     let panel = evaluator.panel(0.4, 0.4 * PANEL_RATIO, PANEL_NODES);
     group.bench_function("evaluator terms, extinction inside a panel", |b| {
         b.iter(|| evaluator.terms_from_panel(&panel, black_box(0.42)))

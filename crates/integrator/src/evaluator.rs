@@ -120,20 +120,22 @@ impl Default for EvaluatorConfig {
     }
 }
 
-/// The sun term `A_p(kappa)` of every covered pixel at the Chebyshev-Lobatto nodes of one
-/// extinction interval `[lo, hi]`, from which [`Evaluator::terms_from_panel`] interpolates it
-/// anywhere inside (barycentric Lagrange interpolation).
+/// The sun term `A_p(kappa)` of every covered pixel at equally spaced nodes of one extinction
+/// interval `[lo, hi]`, from which [`Evaluator::terms_from_panel`] interpolates it anywhere
+/// inside (barycentric Lagrange interpolation).
 ///
 /// `A_p(kappa) = sum_i m_i e^(-kappa a_i) phi(kappa q_i)` is a sum of decaying exponentials whose
 /// rates `a_i` matter only up to about `16 / lo` (past it a sample's weight is below 1e-7), so on
 /// an interval with `hi / lo = r` each is, in the scaled variable, `e^(-x)` over a width of at
 /// most about `16 (r - 1)`, and the interpolation error falls like `(4 (r - 1))^n / n!` with the
-/// number of nodes n. Measured on the paper-scale case against the exact sum (worst over the
-/// pixels and 17 extinctions per interval, relative to the larger of the term and 1e-3 of the
-/// image's largest): [`PANEL_RATIO`] 1.25 with [`PANEL_NODES`] 7 nodes gives 8.7e-6 at
-/// extinction 0.5 and 1.3e-7 at 0.05; most of that is the early exit, which moves with the
-/// extinction (1.1 with 9 nodes still gives 2.8e-6 there), the rest the f32 the terms are
-/// stored in (1.2e-7).
+/// number of nodes n. Equally spaced nodes (rather than Chebyshev's) let one pass over the
+/// samples give every node ([`Evaluator::panel`]). Measured on the paper-scale case against the
+/// exact sum (worst over the pixels and 17 extinctions per interval, relative to the larger of
+/// the term and 1e-3 of the image's largest): [`PANEL_RATIO`] 1.25 with [`PANEL_NODES`] 7 nodes
+/// gives 3.0e-6 on [0.41, 0.51], 3.5e-6 on [0.51, 0.64] and 2.4e-7 on [0.044, 0.055]; most of
+/// that is the early exit of the exact sum, which moves with the extinction, the rest the f32 the
+/// terms are stored in (1.2e-7). Seven Chebyshev-Lobatto nodes, each summed on its own, gave
+/// 8.7e-6 and 1.3e-7 on the first and the last.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TermPanel {
     lo: f64,
@@ -147,6 +149,9 @@ pub struct TermPanel {
 
 /// Nodes of a [`TermPanel`] made by a search.
 pub const PANEL_NODES: usize = 7;
+
+/// The most nodes [`Evaluator::panel`] takes.
+pub const MAX_PANEL_NODES: usize = 16;
 
 /// Ratio of the ends of the extinction intervals a search covers with [`TermPanel`]s.
 pub const PANEL_RATIO: f64 = 1.25;
@@ -237,38 +242,58 @@ impl<'a> Evaluator<'a> {
         self.subset.as_ref().map_or(idx, |s| s[idx] as usize)
     }
 
-    /// The sun term of every covered pixel at `nodes` Chebyshev-Lobatto nodes of `[lo, hi]`
-    /// (at least 2 nodes; `lo < hi`), for [`Evaluator::terms_from_panel`].
+    /// The sun term of every covered pixel at `nodes` equally spaced nodes of `[lo, hi]` (both
+    /// ends included; 2 to [`MAX_PANEL_NODES`] nodes; `0 < lo < hi`), for
+    /// [`Evaluator::terms_from_panel`].
+    ///
+    /// Equal spacing lets one pass over each pixel's samples give every node's sum: at node
+    /// `kappa_j = lo + j delta` a sample's weight `e^(-kappa_j x)` is `e^(-lo x) (e^(-delta x))^j`,
+    /// two exponentials a sample for all the nodes instead of one a node. Each sum runs to the
+    /// early exit of `lo`, the smallest extinction, which every node's own would stop before.
     ///
     /// # Panics
-    /// When `lo >= hi`, either is not finite, or `nodes < 2`: the caller picks the interval.
+    /// When `lo <= 0`, `lo >= hi`, either is not finite, or `nodes` is outside
+    /// `2..=MAX_PANEL_NODES`: the caller picks the interval.
     pub fn panel(&self, lo: f64, hi: f64, nodes: usize) -> TermPanel {
-        assert!(lo.is_finite() && hi.is_finite() && lo < hi && nodes >= 2);
+        assert!(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo < hi);
+        assert!((2..=MAX_PANEL_NODES).contains(&nodes));
         let last = nodes - 1;
-        let centre = 0.5 * (lo + hi);
-        let half = 0.5 * (hi - lo);
+        let spacing = (hi - lo) / last as f64;
         let node_values: Vec<f64> = (0..nodes)
-            .map(|j| centre - half * (std::f64::consts::PI * j as f64 / last as f64).cos())
-            .collect();
-        let weights = (0..nodes)
             .map(|j| {
-                let sign = if j % 2 == 0 { 1.0 } else { -1.0 };
-                if j == 0 || j == last {
-                    0.5 * sign
+                if j == last {
+                    hi
                 } else {
-                    sign
+                    lo + spacing * j as f64
                 }
             })
             .collect();
-        let per_node: Vec<Vec<f32>> = node_values
-            .iter()
-            .map(|&extinction| self.sun_terms(extinction))
+        // Barycentric weights of equally spaced nodes: (-1)^j binomial(last, j).
+        let mut binomial = 1.0f64;
+        let weights = (0..nodes)
+            .map(|j| {
+                if j > 0 {
+                    binomial = binomial * (last + 1 - j) as f64 / j as f64;
+                }
+                if j % 2 == 0 { binomial } else { -binomial }
+            })
             .collect();
-        let n = self.len();
-        let mut values = Vec::with_capacity(n * nodes);
-        for idx in 0..n {
-            values.extend(per_node.iter().map(|node| node[idx]));
-        }
+        let mut values = vec![0.0f32; self.len() * nodes];
+        let early_exit = self.config.early_exit;
+        values
+            .par_chunks_mut(nodes)
+            .enumerate()
+            .with_min_len(64)
+            .for_each(|(idx, out)| {
+                sun_terms_at_nodes(
+                    self.samples,
+                    self.cloud_index(idx),
+                    &node_values,
+                    spacing,
+                    early_exit,
+                    out,
+                );
+            });
         TermPanel {
             lo,
             hi,
@@ -301,16 +326,6 @@ impl<'a> Evaluator<'a> {
                 *sun = sum as f32;
             });
         terms
-    }
-
-    /// The sun term alone at `extinction` for every covered pixel.
-    fn sun_terms(&self, extinction: f64) -> Vec<f32> {
-        let early_exit = self.config.early_exit;
-        (0..self.len())
-            .into_par_iter()
-            .with_min_len(64)
-            .map(|idx| sun_term(self.samples, self.cloud_index(idx), extinction, early_exit) as f32)
-            .collect()
     }
 
     /// [`CloudTerms`] at `extinction` with the exact ambient and transmittance terms and the sun
@@ -423,6 +438,86 @@ fn sun_term(samples: &ViewSamples, cloud_idx: usize, extinction: f64, early_exit
         }
     }
     sum
+}
+
+/// [`sun_term`] of one cloud pixel at every one of the equally spaced `nodes` (`spacing`
+/// apart, the first the smallest and positive), into `out`, in one pass over its samples.
+///
+/// Per sample the weights at the first node come from `exp`, the others by multiplying by
+/// `e^(-spacing x)` (a relative error of a few ulp after 15 nodes). With `x0` and `x1` the
+/// kappa-free optical depths at the sample's ends and `h = x1 - x0`, a node's part is
+/// `mass (e^(-kappa x0) - e^(-kappa x1)) / (kappa h)`, or its series where `kappa h` is below
+/// 1e-4, as in [`sun_term`].
+fn sun_terms_at_nodes(
+    samples: &ViewSamples,
+    cloud_idx: usize,
+    nodes: &[f64],
+    spacing: f64,
+    early_exit: bool,
+    out: &mut [f32],
+) {
+    let (mass, sun_start, sun_end) = samples.samples(cloud_idx);
+    let n = nodes.len();
+    let lo = nodes[0];
+    let depth_limit = if early_exit {
+        -EARLY_EXIT_TRANSMITTANCE.ln() / lo
+    } else {
+        f64::INFINITY
+    };
+    let mut inverse = [0.0f64; MAX_PANEL_NODES];
+    for (inv, &node) in inverse.iter_mut().zip(nodes) {
+        *inv = 1.0 / node;
+    }
+    let weights_at = |x: f64, weights: &mut [f64; MAX_PANEL_NODES]| {
+        let ratio = (-spacing * x).exp();
+        let mut w = (-lo * x).exp();
+        for weight in weights.iter_mut().take(n) {
+            *weight = w;
+            w *= ratio;
+        }
+    };
+    let mut sums = [0.0f64; MAX_PANEL_NODES];
+    let mut start_weights = [0.0f64; MAX_PANEL_NODES];
+    let mut end_weights = [0.0f64; MAX_PANEL_NODES];
+    let mut view_depth = 0.0f64;
+    // The previous sample's end: its sun depth, whose weights are in `end_weights`.
+    let mut previous_end: Option<f32> = None;
+    for i in 0..mass.len() {
+        let w = f64::from(mass[i]);
+        let x0 = view_depth + f64::from(sun_start[i]);
+        if previous_end == Some(sun_start[i]) {
+            start_weights = end_weights;
+        } else {
+            weights_at(x0, &mut start_weights);
+        }
+        view_depth += w;
+        let x1 = view_depth + f64::from(sun_end[i]);
+        weights_at(x1, &mut end_weights);
+        let h = x1 - x0;
+        if (lo * h).abs() > 1e-4 {
+            let scale = w / h;
+            for j in 0..n {
+                sums[j] += scale * (start_weights[j] - end_weights[j]) * inverse[j];
+            }
+        } else {
+            for j in 0..n {
+                let change = nodes[j] * h;
+                sums[j] += if change.abs() > 1e-4 {
+                    w * (start_weights[j] - end_weights[j]) / change
+                } else {
+                    w * start_weights[j]
+                        * (1.0 - change * (0.5 - change * (1.0 / 6.0 - change / 24.0)))
+                };
+            }
+        }
+        previous_end = Some(sun_end[i]);
+        if view_depth > depth_limit {
+            break;
+        }
+    }
+    for (value, &sum) in out.iter_mut().zip(&sums) {
+        *value = sum as f32;
+    }
 }
 
 #[cfg(test)]

@@ -51,8 +51,8 @@ mod segment;
 
 pub use error::IntegratorError;
 pub use evaluator::{
-    CloudTerms, EARLY_EXIT_TRANSMITTANCE, Evaluator, EvaluatorConfig, PANEL_NODES, PANEL_RATIO,
-    TermPanel, seen_through_air,
+    CloudTerms, EARLY_EXIT_TRANSMITTANCE, Evaluator, EvaluatorConfig, MAX_PANEL_NODES, PANEL_NODES,
+    PANEL_RATIO, TermPanel, seen_through_air,
 };
 pub use params::Params;
 pub use render::{
