@@ -54,6 +54,8 @@ pub struct SunDepth {
     /// Coordinate along `direction` of depth index 0 (the sun-side top of the box).
     top: f64,
     spacing: f64,
+    /// `1 / spacing`, so that a lookup multiplies instead of dividing.
+    inverse_spacing: f64,
     near_field: f64,
     /// The sun direction's slope in the grid, for the near field's line integrals.
     near_line: Option<LineSlope>,
@@ -212,6 +214,7 @@ impl SunDepth {
             corner,
             top,
             spacing,
+            inverse_spacing: 1.0 / spacing,
             near_field,
             near_line: Some(LineSlope::new(grid, direction)),
             rays,
@@ -228,6 +231,7 @@ impl SunDepth {
             corner: [0.0; 2],
             top: 0.0,
             spacing,
+            inverse_spacing: 1.0 / spacing,
             near_field: 1.0,
             near_line: None,
             rays: [0, 0],
@@ -278,9 +282,9 @@ impl SunDepth {
         if self.rays[0] == 0 {
             return 0.0;
         }
-        let fa = (point.dot(self.axis_a) - self.corner[0]) / self.spacing;
-        let fb = (point.dot(self.axis_b) - self.corner[1]) / self.spacing;
-        let fk = (self.top - point.dot(self.direction)) / self.spacing;
+        let fa = (point.dot(self.axis_a) - self.corner[0]) * self.inverse_spacing;
+        let fb = (point.dot(self.axis_b) - self.corner[1]) * self.inverse_spacing;
+        let fk = (self.top - point.dot(self.direction)) * self.inverse_spacing;
         if fk < 0.0 {
             return 0.0;
         }
