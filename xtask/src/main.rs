@@ -295,7 +295,7 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
 /// The configurations `cargo xtask bench` measures, each a change to the default estimate of
 /// the bench's case (`input`: the case as written; `hidden`: its scene without the sun's
 /// direction; `padded`: its volume in a grid twice as large on each axis, empty around it).
-const BENCH_CONFIGS: [&str; 23] = [
+const BENCH_CONFIGS: [&str; 24] = [
     "pixels (default)",
     "pixels, fit view step 0.125",
     "pixels, fit view step 0.5",
@@ -314,6 +314,7 @@ const BENCH_CONFIGS: [&str; 23] = [
     "histograms, later starts on 8k",
     "histograms, GA on 4k pixels",
     "histograms, GA on unmerged samples",
+    "histograms, GA terms summed",
     "histograms, no early ray exit",
     "histograms, no extinction panels",
     "histograms, padded 2x",
@@ -473,6 +474,7 @@ fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
         "histograms, no early ray exit" => job.search.evaluator.early_exit = false,
         "histograms, GA on 4k pixels" => job.search.ga_pixels = 4_000,
         "histograms, GA on unmerged samples" => job.search.ga_sample_merge = 1,
+        "histograms, GA terms summed" => job.search.ga_term_panels = false,
         "histograms, no extinction panels" => job.search.evaluator.interpolate_extinction = false,
         "pixels, no early exit in the render" => job.precompute.render.exit_transmittance = 0.0,
         "histograms, --paper" => job.search = SearchConfig::paper(case.spec.seed),

@@ -78,6 +78,10 @@ pub struct SearchConfig {
     /// With a refinement to follow, the genetic search sums every run of this many view samples
     /// of a pixel as one ([`cloudfit_lightpath::ViewSamples::merged`]); 1 sums them all.
     pub ga_sample_merge: usize,
+    /// With a refinement to follow, the genetic search reads the sun term from [`TermPanel`]s
+    /// (as the refinement does, over its own pixels and samples) instead of summing the samples
+    /// for every distinct extinction; `false` sums them.
+    pub ga_term_panels: bool,
     /// At most this many cloud pixels (a stratified subset) are compared in the refinement; 0
     /// compares all.
     pub refine_pixels: usize,
@@ -189,6 +193,7 @@ impl SearchConfig {
             refine_starts: 2,
             refine: true,
             ga_sample_merge: 4,
+            ga_term_panels: true,
             refine_pixels: 30_000,
             refine_evaluations: 200,
             refine_coarse_pixels: 0,
@@ -264,6 +269,8 @@ pub struct Progress {
 struct TermCache<'a> {
     evaluator: Evaluator<'a>,
     terms: HashMap<u64, Arc<CloudTerms>>,
+    /// Where the sun term is read from instead of summed, if anywhere.
+    panels: Option<PanelCache>,
 }
 
 impl<'a> TermCache<'a> {
@@ -271,14 +278,28 @@ impl<'a> TermCache<'a> {
         Self {
             evaluator,
             terms: HashMap::new(),
+            panels: None,
+        }
+    }
+
+    /// A cache that reads the sun term from term panels over the evaluator's pixels.
+    fn with_panels(evaluator: Evaluator<'a>) -> Self {
+        Self {
+            panels: Some(PanelCache::new(true)),
+            ..Self::new(evaluator)
         }
     }
 
     fn get(&mut self, extinction: f64) -> Arc<CloudTerms> {
-        let evaluator = &self.evaluator;
+        let (evaluator, panels) = (&self.evaluator, &self.panels);
         self.terms
             .entry(extinction.to_bits())
-            .or_insert_with(|| Arc::new(evaluator.terms(extinction)))
+            .or_insert_with(|| {
+                Arc::new(match panels {
+                    Some(panels) => panels.terms(evaluator, extinction),
+                    None => evaluator.terms(extinction),
+                })
+            })
             .clone()
     }
 }
@@ -478,7 +499,12 @@ pub fn search(
         (None, Some(s)) => Evaluator::with_subset(samples, s.clone(), config.evaluator),
         (None, None) => Evaluator::new(samples, config.evaluator),
     };
-    let mut ga_cache = TermCache::new(ga_evaluator);
+    let mut ga_cache =
+        if config.refine && config.ga_term_panels && config.evaluator.interpolate_extinction {
+            TermCache::with_panels(ga_evaluator)
+        } else {
+            TermCache::new(ga_evaluator)
+        };
     let mut history = Vec::new();
     let mut evaluations = 0usize;
 
