@@ -295,7 +295,7 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
 /// The configurations `cargo xtask bench` measures, each a change to the default estimate of
 /// the bench's case (`input`: the case as written; `hidden`: its scene without the sun's
 /// direction; `padded`: its volume in a grid twice as large on each axis, empty around it).
-const BENCH_CONFIGS: [&str; 24] = [
+const BENCH_CONFIGS: [&str; 25] = [
     "pixels (default)",
     "pixels, fit view step 0.125",
     "pixels, fit view step 0.5",
@@ -311,6 +311,7 @@ const BENCH_CONFIGS: [&str; 24] = [
     "histograms, one refinement start",
     "histograms, refine tolerance 1e-7",
     "histograms, air scan on every pixel",
+    "histograms, refine air bracket not narrowed",
     "histograms, later starts on 8k",
     "histograms, GA on 4k pixels",
     "histograms, GA on unmerged samples",
@@ -471,6 +472,7 @@ fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
             job.search.refine_air_scan_pixels = 0;
             job.search.air.scan_pixels = 0;
         }
+        "histograms, refine air bracket not narrowed" => job.search.refine_air_narrowing = false,
         "histograms, no early ray exit" => job.search.evaluator.early_exit = false,
         "histograms, GA on 4k pixels" => job.search.ga_pixels = 4_000,
         "histograms, GA on unmerged samples" => job.search.ga_sample_merge = 1,

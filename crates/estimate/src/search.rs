@@ -108,6 +108,9 @@ pub struct SearchConfig {
     /// before its golden-section search on all of them
     /// ([`crate::transport::TransportObjective::air_scan_pixels`]); 0 scans on every pixel.
     pub refine_air_scan_pixels: usize,
+    /// The refinement's air search narrows its bracket on the scan's subset before searching
+    /// on every pixel ([`crate::transport::TransportObjective::air_narrowing`]).
+    pub refine_air_narrowing: bool,
     /// The refinement's Nelder-Mead stops when its simplex is smaller than this, in each
     /// parameter's range (1e-4 of a range 0..1 is 1e-4 in the parameter), and restarts from a
     /// fresh simplex while that improves. A finer tolerance spends the evaluation budget on
@@ -200,6 +203,7 @@ impl SearchConfig {
             refine_polish_evaluations: 120,
             refine_tolerance: 1e-4,
             refine_air_scan_pixels: crate::transport::AIR_SCAN_PIXELS,
+            refine_air_narrowing: true,
             visibility_threshold: None,
             photo_cloud_pixels: None,
             fit_sky_level: false,
@@ -1024,6 +1028,7 @@ fn refine(
     );
     objective.fit_sky_level = config.fit_sky_level;
     objective.air_scan_pixels = config.refine_air_scan_pixels;
+    objective.air_narrowing = config.refine_air_narrowing;
     let evaluator = match &subset {
         Some(s) => Evaluator::with_subset(samples, s.clone(), config.evaluator),
         None => Evaluator::new(samples, config.evaluator),

@@ -197,7 +197,18 @@ pub struct TransportObjective {
     /// The air search's scan (steps of 0.1) bins only every k-th pixel, at least this many,
     /// before the golden-section search on all of them; 0 scans on every pixel.
     pub air_scan_pixels: usize,
+    /// After a scan on a subset, a golden-section search on the same subset narrows the
+    /// bracket to [`NARROWING_HALF_WIDTH`] on either side of its best before the search on
+    /// every pixel (which goes back to the wide bracket if it ends at a narrowed end).
+    pub air_narrowing: bool,
 }
+
+/// Width to which the subset's golden-section search brackets the air extinction when
+/// [`TransportObjective::air_narrowing`] is on.
+pub const NARROWING_TOLERANCE: f64 = 1e-3;
+
+/// Half-width of the bracket that the subset's search leaves for the search on every pixel.
+pub const NARROWING_HALF_WIDTH: f64 = 0.01;
 
 /// Width to which [`TransportObjective::best_air`]'s golden-section search brackets the air
 /// extinction (1e-6 before the fourth session, about five more histograms a channel and step).
@@ -338,6 +349,7 @@ impl TransportObjective {
             fit_sky_level: false,
             blur: PhotoBlur::None,
             air_scan_pixels: AIR_SCAN_PIXELS,
+            air_narrowing: true,
         }
     }
 
@@ -639,7 +651,26 @@ impl TransportObjective {
             scanned
         };
         let (lo, hi) = bracket(best.0, half_width, 0.0, self.air_max);
-        let (air, d) = golden(lo, hi, AIR_TOLERANCE, |air| f(air, 1.0));
+        let (air, d) = if stride > 1 && self.air_narrowing {
+            // The subset's golden-section search narrows the bracket for the one on every
+            // pixel; if that one ends at an end of the narrowed bracket that is not an end of
+            // the wide one, the subset misled it, and it searches the wide one.
+            let (near, _) = golden(lo, hi, NARROWING_TOLERANCE, |air| {
+                let cdf = self.cloud_cdf(&cloud, channel, air, stride);
+                self.blurred_channel_distance(&cdf, channel).0
+            });
+            let (narrow_lo, narrow_hi) = bracket(near, NARROWING_HALF_WIDTH, lo, hi);
+            let (air, d) = golden(narrow_lo, narrow_hi, AIR_TOLERANCE, |air| f(air, 1.0));
+            let at_an_end = (narrow_lo > lo && air - narrow_lo <= 2.0 * AIR_TOLERANCE)
+                || (narrow_hi < hi && narrow_hi - air <= 2.0 * AIR_TOLERANCE);
+            if at_an_end {
+                golden(lo, hi, AIR_TOLERANCE, |air| f(air, 1.0))
+            } else {
+                (air, d)
+            }
+        } else {
+            golden(lo, hi, AIR_TOLERANCE, |air| f(air, 1.0))
+        };
         if d < best.1 {
             best = (air, d);
         }
@@ -841,12 +872,15 @@ mod tests {
             );
             assert!(objective.air_scan_stride(n) > 1);
             let mut scratch = Vec::new();
+            // The default: the bracket narrowed on the subset first.
+            let narrowed = objective.best_air(&terms, 0.6, 0.2, 0, &mut scratch);
+            objective.air_narrowing = false;
             let subset = objective.best_air(&terms, 0.6, 0.2, 0, &mut scratch);
             objective.air_scan_pixels = 0;
             let every = objective.best_air(&terms, 0.6, 0.2, 0, &mut scratch);
-            // Both land where at most two of the 20 000 pixels sit in another bin than the
+            // All land where at most two of the 20 000 pixels sit in another bin than the
             // photo's, next to the truth.
-            for found in [subset, every] {
+            for found in [narrowed, subset, every] {
                 assert!(found.1 <= 1e-4, "truth {truth}: {found:?}");
                 assert!((found.0 - truth).abs() < 1e-3, "truth {truth}: {found:?}");
             }
