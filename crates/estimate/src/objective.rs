@@ -143,7 +143,13 @@ impl Objective {
         let mut counts = [0u32; 256];
         let cloud =
             channel_cloud_radiances(terms, self.sun_color, &self.sky, albedo, ambient, channel);
-        self.channel_l1(&cloud, channel, air_extinction, 1, &mut counts)
+        self.channel_l1(
+            &self.sky[channel],
+            &cloud,
+            channel,
+            air_extinction,
+            &mut counts,
+        )
     }
 
     fn search_channel(
@@ -162,8 +168,20 @@ impl Objective {
         } else {
             1
         };
-        let mut score =
-            |air: f64, stride: usize| self.channel_l1(&cloud, channel, air, stride, &mut counts);
+        let sky = &self.sky[channel];
+        // The scan's subset, copied once so that each of its histograms reads it in order.
+        let (scan_sky, scan_cloud): (Vec<f32>, Vec<f32>) = if stride > 1 {
+            sky.iter().zip(&cloud).step_by(stride).unzip()
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        let mut score = |air: f64, stride: usize| {
+            if stride > 1 {
+                self.channel_l1(&scan_sky, &scan_cloud, channel, air, &mut counts)
+            } else {
+                self.channel_l1(sky, &cloud, channel, air, &mut counts)
+            }
+        };
         let mut best = (self.air.min, f64::NEG_INFINITY);
         for air in self.air.grid() {
             let s = score(air, stride);
@@ -201,36 +219,25 @@ impl Objective {
         best
     }
 
-    /// One channel's score at one air extinction, over every `stride`-th pixel (1 for all).
+    /// One channel's score at one air extinction, over the pixels with skies `sky` and cloud
+    /// radiances `cloud` (all of them, or the scan's subset).
     #[inline]
     fn channel_l1(
         &self,
+        sky: &[f32],
         cloud: &[f32],
         channel: usize,
         air_extinction: f64,
-        stride: usize,
         counts: &mut [u32; 256],
     ) -> f64 {
         let air = (-air_extinction * self.air_distance).exp() as f32;
-        let sky = &self.sky[channel];
         // Four interleaved histograms: consecutive pixels often fall in the same bin, and one
         // histogram would make each count wait for the previous one.
         let mut partial = [[0u32; 256]; 4];
-        let mut total = 0u32;
-        let mut bin = |i: usize, sky: f32, cloud: f32| {
-            partial[i & 3][srgb_code(seen_through_air(cloud, sky, air)) as usize] += 1;
-            total += 1;
-        };
-        // Two loops: `step_by` would cost the plain pass (the paper's search) half its speed.
-        if stride > 1 {
-            for (i, (&sky, &cloud)) in sky.iter().zip(cloud).step_by(stride).enumerate() {
-                bin(i, sky, cloud);
-            }
-        } else {
-            for (i, (&sky, &cloud)) in sky.iter().zip(cloud).enumerate() {
-                bin(i, sky, cloud);
-            }
+        for (i, (&sky, &cloud)) in sky.iter().zip(cloud).enumerate() {
+            partial[i & 3][usize::from(srgb_code(seen_through_air(cloud, sky, air)))] += 1;
         }
+        let total = sky.len().min(cloud.len()) as u32;
         for (code, count) in counts.iter_mut().enumerate() {
             *count = partial.iter().map(|h| h[code]).sum();
         }

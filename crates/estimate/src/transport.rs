@@ -481,38 +481,31 @@ impl TransportObjective {
     }
 
     /// [`TransportObjective::render_cdf`] with hard bins, the sky at its own level and the
-    /// cloud's radiance given per pixel (the same values, bin for bin), over every `stride`-th
-    /// pixel (1 for all).
-    fn cloud_cdf(
-        &self,
-        cloud: &[f32],
-        channel: usize,
-        air_extinction: f64,
-        stride: usize,
-    ) -> [f64; 255] {
-        let stride = stride.max(1);
-        let sky = &self.sky[channel];
+    /// cloud's radiance given per pixel (the same values, bin for bin), over the pixels with
+    /// skies `sky` and cloud radiances `cloud`: one channel's all, or its scan subset
+    /// ([`TransportObjective::scan_subset`]).
+    fn cloud_cdf(&self, sky: &[f32], cloud: &[f32], air_extinction: f64) -> [f64; 255] {
         let air = (-air_extinction * self.air_distance).exp() as f32;
-        let n = sky.len().min(cloud.len()).div_ceil(stride);
+        let n = sky.len().min(cloud.len());
         let bin = |first: usize, last: usize, counts: &mut [[u32; 256]; 4]| {
-            let mut count = |i: usize, sky: f32, cloud: f32| {
+            let pixels = sky[first..last].iter().zip(&cloud[first..last]);
+            for (i, (&sky, &cloud)) in pixels.enumerate() {
                 let linear = cloudfit_integrator::seen_through_air(cloud, sky, air);
-                counts[i & 3][usize::from(cloudfit_histogram::srgb_code(linear))] += 1;
-            };
-            // Two loops: `step_by` would cost the plain pass half its speed.
-            if stride > 1 {
-                let pixels = sky.iter().zip(cloud).step_by(stride).enumerate();
-                for (i, (&sky, &cloud)) in pixels.skip(first).take(last - first) {
-                    count(i, sky, cloud);
-                }
-            } else {
-                let pixels = sky[first..last].iter().zip(&cloud[first..last]);
-                for (i, (&sky, &cloud)) in pixels.enumerate() {
-                    count(first + i, sky, cloud);
-                }
+                counts[(first + i) & 3][usize::from(cloudfit_histogram::srgb_code(linear))] += 1;
             }
         };
         cumulative_of(&count_in_halves(n, bin), n)
+    }
+
+    /// Every `stride`-th pixel of one channel: its skies and `cloud`'s radiances, copied once
+    /// so that each histogram of the scan reads them in order (a strided read of the whole
+    /// channel costs about as much as reading all of it).
+    fn scan_subset(&self, channel: usize, cloud: &[f32], stride: usize) -> (Vec<f32>, Vec<f32>) {
+        self.sky[channel]
+            .iter()
+            .zip(cloud)
+            .step_by(stride.max(1))
+            .unzip()
     }
 
     /// [`TransportObjective::render_cdf`] with hard bins and the sky scaled by `sky_scale`, the
@@ -607,7 +600,7 @@ impl TransportObjective {
         };
         let mut f = |air: f64, sky_scale: f64| {
             if sky_scale == 1.0 && self.hard {
-                let cdf = self.cloud_cdf(&cloud, channel, air, 1);
+                let cdf = self.cloud_cdf(&self.sky[channel], &cloud, air);
                 self.blurred_channel_distance(&cdf, channel).0
             } else if self.hard && !own.is_empty() {
                 let cdf = self.scaled_cdf(&own, &terms.transmittance, channel, air, sky_scale);
@@ -628,11 +621,16 @@ impl TransportObjective {
         } else {
             1
         };
+        let (scan_sky, scan_cloud) = if stride > 1 {
+            self.scan_subset(channel, &cloud, stride)
+        } else {
+            (Vec::new(), Vec::new())
+        };
         let mut scanned = (0.0, f64::INFINITY);
         for i in 0..=n {
             let air = (i as f64 * step).min(self.air_max);
             let d = if stride > 1 {
-                let cdf = self.cloud_cdf(&cloud, channel, air, stride);
+                let cdf = self.cloud_cdf(&scan_sky, &scan_cloud, air);
                 self.blurred_channel_distance(&cdf, channel).0
             } else {
                 f(air, 1.0)
@@ -656,7 +654,7 @@ impl TransportObjective {
             // pixel; if that one ends at an end of the narrowed bracket that is not an end of
             // the wide one, the subset misled it, and it searches the wide one.
             let (near, _) = golden(lo, hi, NARROWING_TOLERANCE, |air| {
-                let cdf = self.cloud_cdf(&cloud, channel, air, stride);
+                let cdf = self.cloud_cdf(&scan_sky, &scan_cloud, air);
                 self.blurred_channel_distance(&cdf, channel).0
             });
             let (narrow_lo, narrow_hi) = bracket(near, NARROWING_HALF_WIDTH, lo, hi);
@@ -814,7 +812,7 @@ mod tests {
         let mut scratch = Vec::new();
         for air in [0.0, 0.37, 1.2, 2.0] {
             terms.cloud_radiances_into(0.9, 0.6, 0.2, &objective.sky[1], &mut cloud);
-            let fast = objective.cloud_cdf(&cloud, 1, air, 1);
+            let fast = objective.cloud_cdf(&objective.sky[1], &cloud, air);
             let full = objective.render_cdf(&terms, 0.6, 0.2, 1, air, 1.0, &mut scratch);
             assert_eq!(fast, full, "air {air}");
             // The sky's level moved: from the cloud's own radiance and its transmittance.
@@ -838,9 +836,23 @@ mod tests {
                 1.3,
                 2.0,
             );
+            let (scan_sky, scan_cloud) = objective.scan_subset(1, &cloud, 3);
             assert_eq!(
-                objective.cloud_cdf(&cloud, 1, air, 3),
-                thinned.cloud_cdf(&every_third(&cloud), 1, air, 1),
+                objective.cloud_cdf(&scan_sky, &scan_cloud, air),
+                thinned.render_cdf(
+                    &CloudTerms {
+                        extinction: 0.5,
+                        sun: every_third(&terms.sun),
+                        ambient: every_third(&terms.ambient),
+                        transmittance: every_third(&terms.transmittance),
+                    },
+                    0.6,
+                    0.2,
+                    1,
+                    air,
+                    1.0,
+                    &mut scratch
+                ),
                 "air {air}"
             );
         }
