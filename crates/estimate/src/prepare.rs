@@ -162,6 +162,15 @@ impl<'a> Stage<'a> {
         params: &Params,
         config: &RenderConfig,
     ) -> Result<Image, EstimateError> {
+        self.with_setup(sun_depth, |setup| render(setup, params, config))
+    }
+
+    /// Calls `draw` with this stage's render setup under `sun_depth`.
+    fn with_setup(
+        &self,
+        sun_depth: &SunDepth,
+        draw: impl FnOnce(&Setup<'_>) -> Result<Image, cloudfit_integrator::IntegratorError>,
+    ) -> Result<Image, EstimateError> {
         let medium = self.medium();
         let setup = Setup {
             medium: &medium,
@@ -171,7 +180,7 @@ impl<'a> Stage<'a> {
             sky: &self.sky,
             air_distance: self.air_distance,
         };
-        render(&setup, params, config).map_err(|e| EstimateError::Setup(e.to_string()))
+        draw(&setup).map_err(|e| EstimateError::Setup(e.to_string()))
     }
 
     /// [`Stage::render`]'s image from `samples`, which must be this stage's view samples of
@@ -186,17 +195,9 @@ impl<'a> Stage<'a> {
         params: &Params,
         config: &RenderConfig,
     ) -> Result<Image, EstimateError> {
-        let medium = self.medium();
-        let setup = Setup {
-            medium: &medium,
-            sun_depth,
-            camera: &self.camera,
-            sun_color: self.sun_color,
-            sky: &self.sky,
-            air_distance: self.air_distance,
-        };
-        cloudfit_integrator::render_samples(&setup, samples, params, config)
-            .map_err(|e| EstimateError::Setup(e.to_string()))
+        self.with_setup(sun_depth, |setup| {
+            cloudfit_integrator::render_samples(setup, samples, params, config)
+        })
     }
 
     /// The sky radiance behind every pixel, row major.

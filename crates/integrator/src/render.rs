@@ -198,6 +198,24 @@ pub fn ray_terms(
     }
 }
 
+/// What [`render`] and [`render_samples`] refuse: bad parameters, a bad setup, an exit
+/// transmittance outside `[0, 1)`.
+fn check_inputs(
+    setup: &Setup<'_>,
+    params: &Params,
+    config: &RenderConfig,
+) -> Result<(), IntegratorError> {
+    params.validate().map_err(IntegratorError::Params)?;
+    setup.validate()?;
+    if !(0.0..1.0).contains(&config.exit_transmittance) {
+        return Err(IntegratorError::Setup(format!(
+            "render exit transmittance {} must be in [0, 1)",
+            config.exit_transmittance
+        )));
+    }
+    Ok(())
+}
+
 /// [`render`]'s image from view samples that hold the render's own light paths: `samples` made
 /// by [`ViewSamples::new`] with `setup`'s medium, camera and sun depth, marched at
 /// `config.step`. No ray is traced again: each cloud pixel's segments are integrated from the
@@ -217,14 +235,7 @@ pub fn render_samples(
     params: &Params,
     config: &RenderConfig,
 ) -> Result<Image, IntegratorError> {
-    params.validate().map_err(IntegratorError::Params)?;
-    setup.validate()?;
-    if !(0.0..1.0).contains(&config.exit_transmittance) {
-        return Err(IntegratorError::Setup(format!(
-            "render exit transmittance {} must be in [0, 1)",
-            config.exit_transmittance
-        )));
-    }
+    check_inputs(setup, params, config)?;
     let camera = setup.camera;
     let (width, height) = (camera.width(), camera.height());
     if (samples.width(), samples.height()) != (width, height) {
@@ -298,14 +309,7 @@ pub fn render(
     params: &Params,
     config: &RenderConfig,
 ) -> Result<Image, IntegratorError> {
-    params.validate().map_err(IntegratorError::Params)?;
-    setup.validate()?;
-    if !(0.0..1.0).contains(&config.exit_transmittance) {
-        return Err(IntegratorError::Setup(format!(
-            "render exit transmittance {} must be in [0, 1)",
-            config.exit_transmittance
-        )));
-    }
+    check_inputs(setup, params, config)?;
     let camera = setup.camera;
     let (width, height) = (camera.width(), camera.height());
     let step = config.step.max(1e-3) * setup.medium.grid().voxel_size().min_element();
