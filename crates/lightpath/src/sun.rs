@@ -251,14 +251,20 @@ impl SunDepth {
             + std::mem::size_of_val(self.ray_spans.as_slice())
     }
 
-    /// Depth and density of lattice points `k` and `k + 1` on ray `(ia, ib)`: 0 before the
-    /// ray's stored stretch and outside the lattice, the ray's total after it.
+    /// The stored stretch of ray `(ia, ib)`; an empty one (depth 0 everywhere) outside the
+    /// lattice.
     #[inline]
-    fn lattice_pair(&self, ia: isize, ib: isize, k: isize) -> [(f64, f64); 2] {
+    fn span(&self, ia: isize, ib: isize) -> RaySpan {
         if ia < 0 || ib < 0 || ia >= self.rays[0] as isize || ib >= self.rays[1] as isize {
-            return [(0.0, 0.0); 2];
+            return RaySpan::default();
         }
-        let span = self.ray_spans[ia as usize * self.rays[1] + ib as usize];
+        self.ray_spans[ia as usize * self.rays[1] + ib as usize]
+    }
+
+    /// Depth and density of lattice points `k` and `k + 1` on the ray of `span`: 0 before the
+    /// ray's stored stretch, the ray's total after it.
+    #[inline]
+    fn lattice_pair(&self, span: RaySpan, k: isize) -> [(f64, f64); 2] {
         let (first, len) = (span.first as isize, span.len as isize);
         let point = |k: isize| {
             if k < first || len == 0 {
@@ -298,18 +304,24 @@ impl SunDepth {
         let h10 = t3 - 2.0 * t2 + t;
         let h01 = 3.0 * t2 - 2.0 * t3;
         let h11 = t3 - t2;
+        // The four rays' records first, then their points: the reads can overlap.
+        let spans = [(0, 0), (0, 1), (1, 0), (1, 1)].map(|(da, db)| self.span(a0 + da, b0 + db));
+        let pairs = spans.map(|span| self.lattice_pair(span, k0));
         let mut value = 0.0;
-        for (da, wa) in [(0, 1.0 - ta), (1, ta)] {
-            for (db, wb) in [(0, 1.0 - tb), (1, tb)] {
-                let w = wa * wb;
-                if w == 0.0 {
-                    continue;
-                }
-                let [(d0, rho0), (d1, rho1)] = self.lattice_pair(a0 + da, b0 + db, k0);
-                let along = h00 * d0 + h01 * d1 + self.spacing * (h10 * rho0 + h11 * rho1);
-                // The depth never decreases along the ray: keep the cubic inside its end values.
-                value += w * along.clamp(d0, d1.max(d0));
+        for (pair, (wa, wb)) in pairs.iter().zip([
+            (1.0 - ta, 1.0 - tb),
+            (1.0 - ta, tb),
+            (ta, 1.0 - tb),
+            (ta, tb),
+        ]) {
+            let w = wa * wb;
+            if w == 0.0 {
+                continue;
             }
+            let [(d0, rho0), (d1, rho1)] = *pair;
+            let along = h00 * d0 + h01 * d1 + self.spacing * (h10 * rho0 + h11 * rho1);
+            // The depth never decreases along the ray: keep the cubic inside its end values.
+            value += w * along.clamp(d0, d1.max(d0));
         }
         value
     }

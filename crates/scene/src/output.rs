@@ -108,8 +108,11 @@ pub fn write_exr(
     });
     let image = Image::from_channels((width, height), channels);
     let mut bytes = Vec::new();
+    // One thread: the parallel encoder writes the blocks in the order they finish, so the same
+    // image would give files that differ from run to run.
     image
         .write()
+        .non_parallel()
         .to_buffered(Cursor::new(&mut bytes))
         .map_err(|error| {
             SceneError::image(path, format!("cannot encode the EXR image: {error}"))

@@ -84,6 +84,28 @@ fn exr_round_trips_linear_floats_exactly() {
 }
 
 #[test]
+fn the_same_image_gives_the_same_exr_file() {
+    // Enough rows for several compressed blocks, which a parallel encoder would write in the
+    // order they finish.
+    let dir = TempDir::new("exr-same");
+    let (width, height) = (97, 211);
+    let pixels: Vec<[f32; 3]> = (0..width * height)
+        .map(|i| {
+            let i = i as f32;
+            [(i * 0.37).sin().abs(), (i % 13.0) / 13.0, 0.5]
+        })
+        .collect();
+    let bytes: Vec<Vec<u8>> = (0..4)
+        .map(|n| {
+            let path = dir.join(&format!("render{n}.exr"));
+            write_exr(&path, width, height, &pixels).unwrap();
+            std::fs::read(&path).unwrap()
+        })
+        .collect();
+    assert!(bytes.windows(2).all(|pair| pair[0] == pair[1]));
+}
+
+#[test]
 fn png_linear_holds_the_srgb_codes_of_design_4() {
     let dir = TempDir::new("png-linear");
     let path = dir.join("render.png");
