@@ -295,7 +295,7 @@ fn probe(spec: &SynthSpec, flag_emd: bool) -> anyhow::Result<()> {
 /// The configurations `cargo xtask bench` measures, each a change to the default estimate of
 /// the bench's case (`input`: the case as written; `hidden`: its scene without the sun's
 /// direction; `padded`: its volume in a grid twice as large on each axis, empty around it).
-const BENCH_CONFIGS: [&str; 25] = [
+const BENCH_CONFIGS: [&str; 26] = [
     "pixels (default)",
     "pixels, fit view step 0.125",
     "pixels, fit view step 0.5",
@@ -314,6 +314,7 @@ const BENCH_CONFIGS: [&str; 25] = [
     "histograms, refine air bracket not narrowed",
     "histograms, later starts on 8k",
     "histograms, GA on 4k pixels",
+    "histograms, GA scan on 4k pixels",
     "histograms, GA on unmerged samples",
     "histograms, GA terms summed",
     "histograms, no early ray exit",
@@ -475,6 +476,7 @@ fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
         "histograms, refine air bracket not narrowed" => job.search.refine_air_narrowing = false,
         "histograms, no early ray exit" => job.search.evaluator.early_exit = false,
         "histograms, GA on 4k pixels" => job.search.ga_pixels = 4_000,
+        "histograms, GA scan on 4k pixels" => job.search.air.scan_pixels = 4_000,
         "histograms, GA on unmerged samples" => job.search.ga_sample_merge = 1,
         "histograms, GA terms summed" => job.search.ga_term_panels = false,
         "histograms, no extinction panels" => job.search.evaluator.interpolate_extinction = false,

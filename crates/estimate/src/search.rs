@@ -188,7 +188,7 @@ impl SearchConfig {
             // search, which only has to find the refinement's basin.
             air: AirSearch {
                 refine_iterations: 5,
-                scan_pixels: crate::transport::AIR_SCAN_PIXELS,
+                scan_pixels: crate::transport::GA_AIR_SCAN_PIXELS,
                 ..AirSearch::PAPER
             },
             ga_pixels: 12_000,

@@ -241,13 +241,18 @@ pub const SKY_LEVEL_TOLERANCE: f64 = 1e-4;
 /// From this many pixels on, [`TransportObjective`] bins a histogram in two halves in parallel.
 const PARALLEL_BINNING_PIXELS: usize = 8192;
 
-/// The default of [`TransportObjective::air_scan_pixels`] and of the genetic search's
-/// [`crate::AirSearch::scan_pixels`]. On the paper-scale case (`cargo bench -p
-/// cloudfit-estimate`, one run) a refinement step's air search over the 28 500 cloud pixels
-/// (every 7th scanned) takes 4.56 ms instead of 5.75 ms, a genetic individual's over 12 000
-/// (every 3rd) 1.97 ms instead of 2.16 ms. The bench case's worst parameter error is 0.013 %
-/// with the subset scans and 0.007 % without (`cargo xtask bench`).
+/// The default of [`TransportObjective::air_scan_pixels`] (the refinement's scan). On the
+/// paper-scale case (`cargo bench -p cloudfit-estimate`, one run on the fifth session's day) a
+/// refinement step's air search over the 28 500 cloud pixels (every 7th scanned) takes 2.71 ms
+/// instead of 3.97 ms.
 pub const AIR_SCAN_PIXELS: usize = 4000;
+
+/// The default of the genetic search's [`crate::AirSearch::scan_pixels`], which only has to find
+/// the refinement's basin. Three alternating runs of `xtask bench-one histograms`: the genetic
+/// search took 0.77 to 0.86 s with 2 000 against 0.93 to 0.99 s with 4 000, both at a worst
+/// error of 0.005 %; `validate --only mask --compare histograms`: worst 0.028 % against
+/// 0.044 %.
+pub const GA_AIR_SCAN_PIXELS: usize = 2000;
 
 /// The counts of `n` pixels that `bin(first, last, counts)` bins into four interleaved
 /// histograms: from [`PARALLEL_BINNING_PIXELS`] on in two halves at once, since the three
