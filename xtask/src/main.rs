@@ -313,7 +313,7 @@ const BENCH_CONFIGS: [&str; 26] = [
     "histograms, air scan on every pixel",
     "histograms, refine air bracket not narrowed",
     "histograms, later starts on 8k",
-    "histograms, GA on 4k pixels",
+    "histograms, GA on 12k pixels",
     "histograms, GA scan on 4k pixels",
     "histograms, GA on unmerged samples",
     "histograms, GA terms summed",
@@ -475,7 +475,7 @@ fn bench_one(name: &str, quick: bool) -> anyhow::Result<()> {
         }
         "histograms, refine air bracket not narrowed" => job.search.refine_air_narrowing = false,
         "histograms, no early ray exit" => job.search.evaluator.early_exit = false,
-        "histograms, GA on 4k pixels" => job.search.ga_pixels = 4_000,
+        "histograms, GA on 12k pixels" => job.search.ga_pixels = 12_000,
         "histograms, GA scan on 4k pixels" => job.search.air.scan_pixels = 4_000,
         "histograms, GA on unmerged samples" => job.search.ga_sample_merge = 1,
         "histograms, GA terms summed" => job.search.ga_term_panels = false,
