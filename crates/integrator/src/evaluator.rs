@@ -394,18 +394,12 @@ impl<'a> Evaluator<'a> {
     }
 }
 
-/// `integral rho e^(-kappa tau) e^(-kappa tau_s) dt` of one cloud pixel from its samples.
-///
-/// The same integral per segment as [`crate::sun_segment`], written from the optical depths
-/// (view plus sun) at the segment's two ends, `x0` and `x1`: `mass (e^(-kappa x0) - e^(-kappa x1))
-/// / (kappa (x1 - x0))`. Where one segment ends at the next one's start (a shared end, so the same
-/// stored sun depth), the next segment's first exponential is this one's second: one `exp` per
-/// sample instead of an `exp` and an `exp_m1`. Where the exponent changes by less than 1e-4 the
-/// difference quotient would cancel, and its series to the cube is used instead (error below
-/// 1e-17 relative).
+/// `integral rho e^(-kappa tau) e^(-kappa tau_s) dt` of one cloud pixel from its samples: the
+/// quadrature `sum mass e^(-kappa path_depth)`, one `exp` per sample, stopped once the view depth
+/// (the running sum of the masses) passes the early-exit bound.
 #[inline]
 fn sun_term(samples: &ViewSamples, cloud_idx: usize, extinction: f64, early_exit: bool) -> f64 {
-    let (mass, sun_start, sun_end) = samples.samples(cloud_idx);
+    let (mass, path_depth) = samples.samples(cloud_idx);
     // Past this view depth the transmittance is below the early-exit bound.
     let depth_limit = if early_exit && extinction > 0.0 {
         -EARLY_EXIT_TRANSMITTANCE.ln() / extinction
@@ -414,25 +408,10 @@ fn sun_term(samples: &ViewSamples, cloud_idx: usize, extinction: f64, early_exit
     };
     let mut view_depth = 0.0f64;
     let mut sum = 0.0f64;
-    // The previous segment's end: its sun depth and e^(-kappa x1).
-    let mut previous_end: Option<(f32, f64)> = None;
-    for i in 0..mass.len() {
-        let w = f64::from(mass[i]);
-        let start_exponent = extinction * (view_depth + f64::from(sun_start[i]));
-        let start_weight = match previous_end {
-            Some((sun, weight)) if sun == sun_start[i] => weight,
-            _ => (-start_exponent).exp(),
-        };
-        view_depth += w;
-        let end_exponent = extinction * (view_depth + f64::from(sun_end[i]));
-        let end_weight = (-end_exponent).exp();
-        let change = end_exponent - start_exponent;
-        sum += if change.abs() > 1e-4 {
-            w * (start_weight - end_weight) / change
-        } else {
-            w * start_weight * (1.0 - change * (0.5 - change * (1.0 / 6.0 - change / 24.0)))
-        };
-        previous_end = Some((sun_end[i], end_weight));
+    for (&m, &x) in mass.iter().zip(path_depth) {
+        let m = f64::from(m);
+        sum += m * (-extinction * f64::from(x)).exp();
+        view_depth += m;
         if view_depth > depth_limit {
             break;
         }
@@ -443,11 +422,8 @@ fn sun_term(samples: &ViewSamples, cloud_idx: usize, extinction: f64, early_exit
 /// [`sun_term`] of one cloud pixel at every one of the equally spaced `nodes` (`spacing`
 /// apart, the first the smallest and positive), into `out`, in one pass over its samples.
 ///
-/// Per sample the weights at the first node come from `exp`, the others by multiplying by
-/// `e^(-spacing x)` (a relative error of a few ulp after 15 nodes). With `x0` and `x1` the
-/// kappa-free optical depths at the sample's ends and `h = x1 - x0`, a node's part is
-/// `mass (e^(-kappa x0) - e^(-kappa x1)) / (kappa h)`, or its series where `kappa h` is below
-/// 1e-4, as in [`sun_term`].
+/// Per sample the weight at the first node comes from `exp`, the others by multiplying by
+/// `e^(-spacing x)` (a relative error of a few ulp after 15 nodes).
 fn sun_terms_at_nodes(
     samples: &ViewSamples,
     cloud_idx: usize,
@@ -456,7 +432,7 @@ fn sun_terms_at_nodes(
     early_exit: bool,
     out: &mut [f32],
 ) {
-    let (mass, sun_start, sun_end) = samples.samples(cloud_idx);
+    let (mass, path_depth) = samples.samples(cloud_idx);
     let n = nodes.len();
     let lo = nodes[0];
     let depth_limit = if early_exit {
@@ -464,53 +440,17 @@ fn sun_terms_at_nodes(
     } else {
         f64::INFINITY
     };
-    let mut inverse = [0.0f64; MAX_PANEL_NODES];
-    for (inv, &node) in inverse.iter_mut().zip(nodes) {
-        *inv = 1.0 / node;
-    }
-    let weights_at = |x: f64, weights: &mut [f64; MAX_PANEL_NODES]| {
-        let ratio = (-spacing * x).exp();
-        let mut w = (-lo * x).exp();
-        for weight in weights.iter_mut().take(n) {
-            *weight = w;
-            w *= ratio;
-        }
-    };
     let mut sums = [0.0f64; MAX_PANEL_NODES];
-    let mut start_weights = [0.0f64; MAX_PANEL_NODES];
-    let mut end_weights = [0.0f64; MAX_PANEL_NODES];
     let mut view_depth = 0.0f64;
-    // The previous sample's end: its sun depth, whose weights are in `end_weights`.
-    let mut previous_end: Option<f32> = None;
-    for i in 0..mass.len() {
-        let w = f64::from(mass[i]);
-        let x0 = view_depth + f64::from(sun_start[i]);
-        if previous_end == Some(sun_start[i]) {
-            start_weights = end_weights;
-        } else {
-            weights_at(x0, &mut start_weights);
+    for (&m, &x) in mass.iter().zip(path_depth) {
+        let (m, x) = (f64::from(m), f64::from(x));
+        let ratio = (-spacing * x).exp();
+        let mut weight = m * (-lo * x).exp();
+        for sum in sums.iter_mut().take(n) {
+            *sum += weight;
+            weight *= ratio;
         }
-        view_depth += w;
-        let x1 = view_depth + f64::from(sun_end[i]);
-        weights_at(x1, &mut end_weights);
-        let h = x1 - x0;
-        if (lo * h).abs() > 1e-4 {
-            let scale = w / h;
-            for j in 0..n {
-                sums[j] += scale * (start_weights[j] - end_weights[j]) * inverse[j];
-            }
-        } else {
-            for j in 0..n {
-                let change = nodes[j] * h;
-                sums[j] += if change.abs() > 1e-4 {
-                    w * (start_weights[j] - end_weights[j]) / change
-                } else {
-                    w * start_weights[j]
-                        * (1.0 - change * (0.5 - change * (1.0 / 6.0 - change / 24.0)))
-                };
-            }
-        }
-        previous_end = Some(sun_end[i]);
+        view_depth += m;
         if view_depth > depth_limit {
             break;
         }

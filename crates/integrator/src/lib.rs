@@ -56,7 +56,7 @@ pub use evaluator::{
 };
 pub use params::Params;
 pub use render::{
-    Image, RENDER_EXIT_TRANSMITTANCE, RayTerms, RenderConfig, Setup, ray_terms, render,
-    render_samples,
+    DARK_TRANSMITTANCE, DIM_TRANSMITTANCE, Image, RENDER_EXIT_TRANSMITTANCE, RayTerms,
+    RenderConfig, Setup, ray_terms, render, render_samples,
 };
 pub use segment::{ambient_and_transmittance, attenuated_mass, sun_segment};

@@ -1,13 +1,18 @@
-//! The full-quality renderer: paper eq. 1-4 per pixel, marched at a fine step.
+//! The full-quality renderer: paper eq. 1-4 per pixel, integrated cell by cell.
 
 use cloudfit_atmosphere::{Sky, through_air};
-use cloudfit_lightpath::{CLOUD_DEPTH_THRESHOLD, Camera, Medium, SunDepth, ViewSamples};
+use cloudfit_lightpath::{
+    CLOUD_DEPTH_THRESHOLD, Camera, CellPiece, Medium, SunDepth, ViewConfig, ViewSamples,
+};
 use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::{
-    Evaluator, EvaluatorConfig, IntegratorError, Params, ambient_and_transmittance, sun_segment,
+    Evaluator, EvaluatorConfig, IntegratorError, Params, ambient_and_transmittance, attenuated_mass,
 };
+
+/// Past this exponent `e^(-x)` is 0 in f64 (its smallest subnormal is about `e^(-745)`).
+const NEGLIGIBLE_EXPONENT: f64 = 746.0;
 
 /// What a render needs besides the parameters: the cloud, its sun depths, the camera and the light.
 #[derive(Clone, Debug)]
@@ -66,14 +71,32 @@ impl Setup<'_> {
 /// Settings of the full-quality renderer.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderConfig {
-    /// Longest segment along a view ray, in units of the smallest voxel edge.
+    /// Mean spacing of the quadrature nodes along a view ray, in units of the smallest voxel
+    /// edge: each ray's stretch inside a cell of the lattice of voxel centres is cut into pieces
+    /// of at most three times this, each integrated with three Gauss-Legendre nodes (the same
+    /// rule as [`ViewConfig::step`]).
     pub step: f64,
     /// A view ray stops once its transmittance through the cloud, `e^(-kappa tau)`, falls below
     /// this. The light left out is then at most this fraction of what an opaque, fully lit cloud
     /// sends (`I_l (albedo + ambient) / extinction`), and the sky seen through the rest of the
     /// cloud is overstated by at most this fraction of the sky. 0 marches every ray to its end.
     pub exit_transmittance: f64,
+    /// Place the nodes where the light comes from: once a ray's transmittance through the cloud
+    /// is below [`DIM_TRANSMITTANCE`], three nodes per cell instead of three per piece, and
+    /// below [`DARK_TRANSMITTANCE`] one (the light from behind those depths is at most that
+    /// fraction of the pixel's, so the coarser rule's error counts for that much less); and
+    /// where the extinction is large, more pieces, so that the view attenuation changes by at
+    /// most about e over one. `false` samples every cell at `step`, as [`ViewSamples`] do.
+    pub adaptive_nodes: bool,
 }
+
+/// Transmittance below which [`RenderConfig::adaptive_nodes`] integrates each cell's stretch
+/// with one three-node rule.
+pub const DIM_TRANSMITTANCE: f64 = 0.05;
+
+/// Transmittance below which [`RenderConfig::adaptive_nodes`] integrates each cell's stretch
+/// with one node.
+pub const DARK_TRANSMITTANCE: f64 = 0.002;
 
 /// [`RenderConfig::exit_transmittance`] by default: 1e-5, some 200 times below half a code of
 /// an 8-bit photo at white. Past it a ray's march would cost a fifth more for nothing a photo
@@ -85,6 +108,7 @@ impl Default for RenderConfig {
         Self {
             step: 0.125,
             exit_transmittance: RENDER_EXIT_TRANSMITTANCE,
+            adaptive_nodes: true,
         }
     }
 }
@@ -139,51 +163,104 @@ impl RayTerms {
     }
 }
 
-/// The terms of eq. 1 along the ray `origin + t * direction` for `extinction`, marched with
-/// segments of at most `step` world units; each segment is integrated exactly for its constant
-/// density (DESIGN section 7). The march stops once the ray's transmittance is below
-/// `exit_transmittance` (see [`RenderConfig::exit_transmittance`]; 0 never stops).
+/// The terms of eq. 1 along the ray `origin + t * direction` for `extinction`: the ray is
+/// walked cell by cell of the lattice of voxel centres, where the density is a cubic of the ray
+/// parameter, so that tau and the ambient term are exact; each cell's stretch is cut into
+/// pieces of at most three times `config.step` voxels, and the sun term is three-point
+/// Gauss-Legendre on each piece with the sun depth looked up at every node (coarser behind
+/// dim depths with [`RenderConfig::adaptive_nodes`]). Where the extinction is large, pieces are
+/// cut further so that the view attenuation changes by at most about e over one. The walk stops once the ray's
+/// transmittance is below [`RenderConfig::exit_transmittance`] (0 never stops).
 pub fn ray_terms(
     medium: &Medium<'_>,
     sun_depth: &SunDepth,
     origin: DVec3,
     direction: DVec3,
     extinction: f64,
-    step: f64,
-    exit_transmittance: f64,
+    config: &RenderConfig,
 ) -> RayTerms {
     let grid = medium.grid();
+    let max_piece = ViewConfig { step: config.step }.max_piece(grid.voxel_size().min_element());
+    let inverse_piece = 1.0 / max_piece;
+    // The view depths at which the transmittance falls below each bound (infinite for no
+    // extinction, or for a bound switched off).
+    let depth_at = |bound: f64, on: bool| {
+        if extinction > 0.0 && bound > 0.0 && on {
+            -bound.ln() / extinction
+        } else {
+            f64::INFINITY
+        }
+    };
+    let depth_limit = depth_at(config.exit_transmittance, true);
+    let dim = depth_at(DIM_TRANSMITTANCE, config.adaptive_nodes);
+    let dark = depth_at(DARK_TRANSMITTANCE, config.adaptive_nodes);
     let mut view_depth = 0.0f64;
     let mut sun = 0.0f64;
-    // Consecutive segments share an end point: look its sun depth up once.
-    let mut last_end: Option<(f64, f64)> = None;
-    // Past this view depth the transmittance is below exit_transmittance: what is left changes
-    // the pixel by less than exit_transmittance / extinction of density mass-equivalent.
-    let depth_limit = if extinction > 0.0 && exit_transmittance > 0.0 {
-        -exit_transmittance.ln() / extinction
-    } else {
-        f64::INFINITY
-    };
     let mut stopped_early = false;
-    medium.march_while(origin, direction, 0.0, f64::INFINITY, step, |segment| {
-        if view_depth > depth_limit {
-            stopped_early = true;
-            return false;
-        }
-        if segment.mass <= 0.0 {
-            last_end = None;
-            return true;
-        }
-        let sun_start = match last_end {
-            Some((t, depth)) if t == segment.t_start => depth,
-            _ => sun_depth.at_refined(grid, segment.start),
-        };
-        let sun_end = sun_depth.at_refined(grid, segment.end);
-        last_end = Some((segment.t_start + segment.length, sun_end));
-        sun += sun_segment(extinction, view_depth, segment.mass, sun_start, sun_end);
-        view_depth += segment.mass;
-        true
-    });
+    let mut cursor = sun_depth.cursor(grid);
+    let mut sun_at =
+        |piece: &CellPiece, u: f64| cursor.at(origin + direction * (piece.t_start + u));
+    medium.march_cells(
+        origin,
+        direction,
+        0.0,
+        f64::INFINITY,
+        f64::INFINITY,
+        |cell| {
+            if view_depth > depth_limit {
+                stopped_early = true;
+                return false;
+            }
+            let mass = cell.mass();
+            if extinction * view_depth > NEGLIGIBLE_EXPONENT {
+                // e^(-kappa tau) is 0 in f64 from here on: only tau(T) is left to sum.
+                view_depth += mass;
+                return true;
+            }
+            // Parts over which the view attenuation changes by at most about e (a large
+            // extinction), and no longer than the pieces of the depth's tier.
+            let stiff = if config.adaptive_nodes {
+                (extinction * mass).ceil()
+            } else {
+                1.0
+            };
+            let tier = if view_depth > dim {
+                1.0
+            } else {
+                (cell.length * inverse_piece).ceil()
+            };
+            let parts = stiff.max(tier).max(1.0);
+            let length = cell.length / parts;
+            for part_idx in 0..parts as usize {
+                if view_depth > depth_limit {
+                    stopped_early = true;
+                    return false;
+                }
+                let piece = cell.part(part_idx as f64 * length, length);
+                let piece_mass = piece.mass();
+                if extinction * view_depth > NEGLIGIBLE_EXPONENT {
+                    view_depth += piece_mass;
+                    continue;
+                }
+                if view_depth > dark {
+                    // One node at the middle; the view attenuation integrated exactly over the
+                    // piece's mass, the sun depth taken as the middle's.
+                    let tau_s = sun_at(&piece, 0.5 * length);
+                    sun += (-extinction * (view_depth + tau_s)).exp()
+                        * attenuated_mass(extinction, piece_mass);
+                } else {
+                    for (u, node_mass, to) in piece.gauss_nodes() {
+                        if node_mass > 0.0 {
+                            let tau = view_depth + to;
+                            sun += node_mass * (-extinction * (tau + sun_at(&piece, u))).exp();
+                        }
+                    }
+                }
+                view_depth += piece_mass;
+            }
+            true
+        },
+    );
     if stopped_early {
         // The rest of the ray is opaque at this extinction: its density depth only enters
         // through e^(-kappa tau(T)), already below exit_transmittance; finish tau(T) coarsely.
@@ -217,10 +294,10 @@ fn check_inputs(
 }
 
 /// [`render`]'s image from view samples that hold the render's own light paths: `samples` made
-/// by [`ViewSamples::new`] with `setup`'s medium, camera and sun depth, marched at
-/// `config.step`. No ray is traced again: each cloud pixel's segments are integrated from the
-/// samples exactly as [`render`] integrates the segments it marches (the same march, the same
-/// sun depths, stored in f32), so the image agrees with [`render`]'s to about 1e-7 relative.
+/// by [`ViewSamples::new`] with `setup`'s medium, camera and sun depth, at `config.step`. No ray
+/// is traced again: each cloud pixel's quadrature is summed from the samples exactly as
+/// [`render`] sums the nodes it walks (the same pieces, the same nodes and sun depths, stored in
+/// f32), so the image agrees with [`render`]'s to about 1e-7 relative.
 /// A search keeps such samples anyway, and its final image then costs one evaluator pass.
 ///
 /// `config.exit_transmittance` 0 sums every sample; otherwise a ray's sum stops at the
@@ -312,7 +389,6 @@ pub fn render(
     check_inputs(setup, params, config)?;
     let camera = setup.camera;
     let (width, height) = (camera.width(), camera.height());
-    let step = config.step.max(1e-3) * setup.medium.grid().voxel_size().min_element();
     let mut pixels = vec![[0.0f32; 3]; width * height];
     let mut cloud = vec![false; width * height];
     let mut transmittance = vec![1.0f32; width * height];
@@ -338,8 +414,7 @@ pub fn render(
                         camera.position(),
                         direction,
                         params.extinction,
-                        step,
-                        config.exit_transmittance,
+                        config,
                     );
                     let pixel = y * width + x;
                     if terms.view_depth > CLOUD_DEPTH_THRESHOLD {

@@ -33,6 +33,7 @@
 #![deny(missing_docs)]
 
 mod camera;
+mod cells;
 mod error;
 mod march;
 mod sun;
@@ -40,8 +41,8 @@ mod view;
 
 pub use camera::Camera;
 pub use error::LightpathError;
-pub use march::{Medium, Segment, line_density_depth};
-pub use sun::{SunDepth, SunDepthConfig};
+pub use march::{CellPiece, GAUSS3, Medium, Segment, line_density_depth};
+pub use sun::{SunDepth, SunDepthConfig, SunDepthCursor};
 pub use view::{
     CLOUD_DEPTH_THRESHOLD, ViewConfig, ViewPaths, ViewSample, ViewSamples, cloud_pixels,
 };

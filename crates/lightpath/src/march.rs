@@ -3,6 +3,8 @@
 use cloudfit_volume::{Aabb, DensityGrid, Occupancy};
 use glam::DVec3;
 
+use crate::cells::{CellPolynomial, CellWalk, LineSlope, lattice_point, line_range, walk_depth};
+
 /// A piece of a ray over which the density is taken as constant (its value at the midpoint).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Segment {
@@ -16,6 +18,75 @@ pub struct Segment {
     pub end: DVec3,
     /// Density mass `rho(midpoint) * length`: the segment's share of the density depth tau.
     pub mass: f64,
+}
+
+/// A piece of a ray inside one cell of the lattice of voxel centres, where the trilinear density
+/// is one cubic polynomial of the ray parameter: what [`Medium::march_cells`] hands out.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellPiece {
+    /// Ray parameter (distance, for a unit direction) where the piece starts.
+    pub t_start: f64,
+    /// Length of the piece.
+    pub length: f64,
+    /// The density along the piece: `rho(t_start + u) = c0 + c1 u + c2 u^2 + c3 u^3` for `u` in
+    /// `[0, length]`.
+    pub density: [f64; 4],
+}
+
+/// Three-point Gauss-Legendre on `[0, 1]`: `(node, weight)` pairs, exact for polynomials up to
+/// degree 5. The renderer and the view samples integrate each [`CellPiece`] with it.
+pub const GAUSS3: [(f64, f64); 3] = [
+    (0.5 - 0.387_298_334_620_741_7, 5.0 / 18.0),
+    (0.5, 8.0 / 18.0),
+    (0.5 + 0.387_298_334_620_741_7, 5.0 / 18.0),
+];
+
+impl CellPiece {
+    /// The density at `u` along the piece.
+    #[inline]
+    pub fn density_at(&self, u: f64) -> f64 {
+        let [c0, c1, c2, c3] = self.density;
+        c0 + u * (c1 + u * (c2 + u * c3))
+    }
+
+    /// The density mass `integral_0^u rho` from the piece's start, exactly.
+    #[inline]
+    pub fn mass_to(&self, u: f64) -> f64 {
+        let [c0, c1, c2, c3] = self.density;
+        u * (c0 + u * (0.5 * c1 + u * (c2 / 3.0 + u * 0.25 * c3)))
+    }
+
+    /// The piece's density mass, its share of the density depth tau.
+    #[inline]
+    pub fn mass(&self) -> f64 {
+        self.mass_to(self.length)
+    }
+
+    /// The part `[u0, u0 + length]` of the piece, as a piece of its own.
+    #[inline]
+    pub fn part(&self, u0: f64, length: f64) -> CellPiece {
+        CellPiece {
+            t_start: self.t_start + u0,
+            length,
+            density: shift_cubic(self.density, u0),
+        }
+    }
+
+    /// The piece's [`GAUSS3`] nodes: for each, its position `u` along the piece, its
+    /// quadrature mass `weight * length * rho(u)` and the exact mass from the piece's start to
+    /// it. `integral_piece rho f dt` is about the sum of `quadrature mass * f(u)`, to the
+    /// sixth order in the length for a smooth `f`.
+    #[inline]
+    pub fn gauss_nodes(&self) -> [(f64, f64, f64); 3] {
+        GAUSS3.map(|(node, weight)| {
+            let u = node * self.length;
+            (
+                u,
+                weight * self.length * self.density_at(u),
+                self.mass_to(u),
+            )
+        })
+    }
 }
 
 /// The grid, its empty-space structure and the box outside which its density is 0: what every
@@ -115,6 +186,88 @@ impl<'a> Medium<'a> {
     }
 }
 
+impl Medium<'_> {
+    /// Calls `visit` for the pieces of `origin + t * direction` (unit `direction`) with `t` in
+    /// `[t_min, t_max]` where the density is not exactly 0, in increasing `t`: each inside one
+    /// cell of the lattice of voxel centres (a 3D walk over that lattice), and cut into equal
+    /// parts of at most `max_piece`. Empty blocks and cells whose eight corners are 0 are
+    /// skipped. Stops at the first piece for which `visit` returns `false`. An infinite
+    /// `max_piece` hands out every cell's stretch whole.
+    pub fn march_cells(
+        &self,
+        origin: DVec3,
+        direction: DVec3,
+        t_min: f64,
+        t_max: f64,
+        max_piece: f64,
+        mut visit: impl FnMut(&CellPiece) -> bool,
+    ) {
+        let grid = self.grid;
+        let dims = grid.dims();
+        let line = LineSlope::new(grid, direction);
+        let start = lattice_point(grid, origin);
+        let inverse_piece = 1.0 / max_piece.max(1e-9);
+        debug_assert!(inverse_piece.is_finite());
+        let mut going = true;
+        self.occupied_intervals(origin, direction, t_min, t_max, |t0, t1| {
+            if !going {
+                return;
+            }
+            // The interval lies in the box; clip against rounding at its faces.
+            let Some((s0, s1)) = line_range(dims, start + line.slope * t0, line.slope, t1 - t0)
+            else {
+                return;
+            };
+            for stretch in CellWalk::new(dims, start, &line, t0 + s0, t0 + s1) {
+                let length = stretch.s_end - stretch.s_start;
+                if length <= 0.0 {
+                    continue;
+                }
+                let corners = grid.cell_corners(stretch.cell);
+                if corners == [0.0; 8] {
+                    continue;
+                }
+                let base = DVec3::new(
+                    stretch.cell[0] as f64,
+                    stretch.cell[1] as f64,
+                    stretch.cell[2] as f64,
+                );
+                let local = start + line.slope * stretch.s_start - base;
+                let cubic = CellPolynomial::new(&corners).along(local, line.slope);
+                let parts = (length * inverse_piece).ceil().max(1.0);
+                let part = length / parts;
+                let whole = CellPiece {
+                    t_start: stretch.s_start,
+                    length,
+                    density: cubic,
+                };
+                for part_idx in 0..parts as usize {
+                    let piece = whole.part(part_idx as f64 * part, part);
+                    if !visit(&piece) {
+                        going = false;
+                        return;
+                    }
+                }
+            }
+        });
+    }
+}
+
+/// The cubic `p(u0 + u)` of `u`, from `p(u)`'s coefficients.
+#[inline]
+fn shift_cubic(c: [f64; 4], u0: f64) -> [f64; 4] {
+    if u0 == 0.0 {
+        return c;
+    }
+    let [c0, c1, c2, c3] = c;
+    [
+        c0 + u0 * (c1 + u0 * (c2 + u0 * c3)),
+        c1 + u0 * (2.0 * c2 + 3.0 * u0 * c3),
+        c2 + 3.0 * u0 * c3,
+        c3,
+    ]
+}
+
 /// Midpoint-rule segments of `[t0, t1]`, of equal length at most `step`, until `visit` returns
 /// `false`; returns whether it never did.
 #[inline]
@@ -148,34 +301,6 @@ pub(crate) fn march_interval(
     true
 }
 
-/// The part `[s_min, s_max]` of `[0, length]` where `start + s * slope` (centre-lattice
-/// coordinates) lies in the grid's box `[-0.5, n - 0.5]^3`; `None` when it misses the box.
-fn clip_to_box(dims: [usize; 3], start: DVec3, slope: DVec3, length: f64) -> Option<(f64, f64)> {
-    let (mut s_min, mut s_max) = (0.0f64, length);
-    for axis in 0..3 {
-        let (c, d) = (start[axis], slope[axis]);
-        let (lo, hi) = (-0.5, dims[axis] as f64 - 0.5);
-        if d == 0.0 {
-            if !(lo..=hi).contains(&c) {
-                return None;
-            }
-            continue;
-        }
-        let (a, b) = ((lo - c) / d, (hi - c) / d);
-        s_min = s_min.max(a.min(b));
-        s_max = s_max.min(a.max(b));
-    }
-    if s_min.is_nan() || s_max.is_nan() || s_max <= s_min {
-        return None;
-    }
-    Some((s_min, s_max))
-}
-
-/// How far inside the box (in voxels) both ends of a line must lie for
-/// [`line_density_depth_along`] to skip clipping it: enough that rounding cannot put a clip
-/// point inside `[0, length]`.
-const CLEAR_OF_FACE: f64 = 1e-6;
-
 /// The exact density depth `integral_0^length rho(origin + s * direction) ds` of the trilinear
 /// density along a straight line (unit `direction`).
 ///
@@ -187,44 +312,8 @@ pub fn line_density_depth(grid: &DensityGrid, origin: DVec3, direction: DVec3, l
     line_density_depth_along(grid, origin, &LineSlope::new(grid, direction), length)
 }
 
-/// A direction in the coordinates of [`line_density_depth`]'s walk, with what the walk divides
-/// by, computed once for the many lines that share a direction (a sun's, say).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct LineSlope {
-    /// The direction divided by the voxel size: the change of the centre-lattice coordinates
-    /// per unit of length.
-    slope: DVec3,
-    /// `1 / slope` per axis, 0 where that is not finite (the line never leaves its cell there).
-    inverse: [f64; 3],
-    /// The voxel size it was made for.
-    voxel_size: DVec3,
-}
-
-impl LineSlope {
-    pub(crate) fn new(grid: &DensityGrid, direction: DVec3) -> Self {
-        let slope = direction / grid.voxel_size();
-        let inverse = [0, 1, 2].map(|axis| {
-            let d = slope[axis];
-            if d != 0.0 && (1.0 / d).is_finite() {
-                1.0 / d
-            } else {
-                0.0
-            }
-        });
-        Self {
-            slope,
-            inverse,
-            voxel_size: grid.voxel_size(),
-        }
-    }
-
-    /// Whether it was made for a grid of `grid`'s voxel size.
-    pub(crate) fn fits(&self, grid: &DensityGrid) -> bool {
-        self.voxel_size == grid.voxel_size()
-    }
-}
-
 /// [`line_density_depth`] for a precomputed [`LineSlope`] (the same bits).
+#[inline(never)]
 pub(crate) fn line_density_depth_along(
     grid: &DensityGrid,
     origin: DVec3,
@@ -234,116 +323,9 @@ pub(crate) fn line_density_depth_along(
     if length.is_nan() || length <= 0.0 {
         return 0.0;
     }
-    let dims = grid.dims();
-    // Coordinates in which the voxel centres sit at integers: cell (i, j, k) spans [i, i + 1]
-    // on each axis, and the grid's box is [-0.5, n - 0.5].
-    let start = grid.grid_from_world(origin) - DVec3::splat(0.5);
-    let slope = line.slope;
-    // A line whose both ends lie inside the box, clear of its faces, needs no clipping: the
-    // clip would give exactly [0, length].
-    let end = start + slope * length;
-    let inside = (0..3).all(|axis| {
-        let (lo, hi) = (
-            -0.5 + CLEAR_OF_FACE,
-            dims[axis] as f64 - 0.5 - CLEAR_OF_FACE,
-        );
-        start[axis].min(end[axis]) >= lo && start[axis].max(end[axis]) <= hi
-    });
-    let (s_min, s_max) = if inside {
-        (0.0, length)
-    } else {
-        match clip_to_box(dims, start, slope, length) {
-            Some(range) => range,
-            None => return 0.0,
-        }
-    };
-    let entry = start + slope * s_min;
-    let mut cell = [0isize; 3];
-    let mut next = [f64::INFINITY; 3];
-    let inverse = line.inverse;
-    for axis in 0..3 {
-        let c = entry[axis].clamp(-0.5, dims[axis] as f64 - 0.5);
-        cell[axis] = c.floor() as isize;
-        let d = slope[axis];
-        if inverse[axis] != 0.0 {
-            let boundary = if d > 0.0 {
-                cell[axis] as f64 + 1.0
-            } else {
-                cell[axis] as f64
-            };
-            next[axis] = (boundary - start[axis]) * inverse[axis];
-        }
-    }
-    let node = 0.5 / 3f64.sqrt();
-    let mut s = s_min;
-    let mut depth = 0.0f64;
-    loop {
-        let axis = if next[0] <= next[1] && next[0] <= next[2] {
-            0
-        } else if next[1] <= next[2] {
-            1
-        } else {
-            2
-        };
-        let end = next[axis].min(s_max);
-        if end > s {
-            let corners = grid.cell_corners(cell).map(f64::from);
-            let base = DVec3::new(cell[0] as f64, cell[1] as f64, cell[2] as f64);
-            let (mid, piece) = (0.5 * (s + end), end - s);
-            let mut sum = 0.0;
-            for at in [mid - node * piece, mid + node * piece] {
-                let f = (start + slope * at - base).clamp(DVec3::ZERO, DVec3::ONE);
-                sum += cloudfit_volume::trilinear(&corners, f);
-            }
-            depth += 0.5 * piece * sum;
-        }
-        // `end` is never NaN: `min` drops a NaN operand and s_max is a number.
-        if end >= s_max {
-            break;
-        }
-        s = end;
-        if inverse[axis] > 0.0 {
-            cell[axis] += 1;
-            next[axis] = (cell[axis] as f64 + 1.0 - start[axis]) * inverse[axis];
-        } else {
-            cell[axis] -= 1;
-            next[axis] = (cell[axis] as f64 - start[axis]) * inverse[axis];
-        }
-    }
-    depth
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use proptest::prelude::*;
-
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(4096))]
-        /// What the walk's shortcut relies on: where both ends of a line lie inside the box by
-        /// at least CLEAR_OF_FACE, clipping gives exactly [0, length].
-        #[test]
-        fn a_line_clear_of_the_faces_clips_to_itself(
-            from in (-0.499_999f64..6.499_999, -0.499_999f64..2.499_999, -0.499_999f64..10.499_999),
-            to in (-0.499_999f64..6.499_999, -0.499_999f64..2.499_999, -0.499_999f64..10.499_999),
-            tiny in any::<bool>(),
-            length in 1e-9f64..3.0,
-        ) {
-            // Both ends inside the box [-0.5, n - 0.5] of a 7 x 3 x 11 grid, some within 1e-6.
-            let dims = [7, 3, 11];
-            let start = DVec3::new(from.0, from.1, from.2);
-            let mut to = DVec3::new(to.0, to.1, to.2);
-            if tiny {
-                to = start + (to - start) * 1e-9;
-            }
-            let slope = (to - start) / length;
-            let end = start + slope * length;
-            let clear = (0..3).all(|axis| {
-                let (lo, hi) = (-0.5 + CLEAR_OF_FACE, dims[axis] as f64 - 0.5 - CLEAR_OF_FACE);
-                start[axis].min(end[axis]) >= lo && start[axis].max(end[axis]) <= hi
-            });
-            prop_assume!(clear);
-            prop_assert_eq!(clip_to_box(dims, start, slope, length), Some((0.0, length)));
-        }
+    let start = lattice_point(grid, origin);
+    match line_range(grid.dims(), start, line.slope, length) {
+        Some((s_min, s_max)) => walk_depth(grid, start, line, s_min, s_max),
+        None => 0.0,
     }
 }

@@ -14,8 +14,17 @@ pub const CLOUD_DEPTH_THRESHOLD: f64 = 1e-6;
 /// How the view rays are sampled.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ViewConfig {
-    /// Longest segment along a view ray, in units of the smallest voxel edge.
+    /// Mean spacing of the samples along a view ray, in units of the smallest voxel edge: each
+    /// ray's stretch inside a cell of the lattice of voxel centres is cut into pieces of at most
+    /// three times this, each integrated with three Gauss-Legendre nodes ([`crate::GAUSS3`]).
     pub step: f64,
+}
+
+impl ViewConfig {
+    /// The longest piece, in world units, for a grid whose smallest voxel edge is `voxel`.
+    pub fn max_piece(&self, voxel: f64) -> f64 {
+        3.0 * self.step.max(1e-3) * voxel
+    }
 }
 
 impl Default for ViewConfig {
@@ -25,13 +34,15 @@ impl Default for ViewConfig {
 }
 
 /// For one camera and one sun, every cloud pixel's samples along its view ray, front to back:
-/// the density mass of each segment (`rho * length`, kappa-free) and the sun density depth at the
-/// segment's two ends (between them it is taken as linear, so that a segment's integral is exact
-/// for any extinction). Segments of zero density are not stored.
+/// the nodes of a quadrature of the single-scattering integral, each with its quadrature mass
+/// (the Gauss weight times the piece's length times the density there, kappa-free) and the
+/// density depth of the light's path through it, toward the sun plus toward the camera
+/// (`tau_s + tau`). For any extinction the sun term `integral rho e^(-kappa tau) e^(-kappa
+/// tau_s) dt` is then `sum mass e^(-kappa path_depth)`. Nodes of zero density are not stored.
 ///
-/// The view depth at a sample's start (tau(t), paper eq. 2) is the sum of the masses before it,
-/// so it is not stored. Storage is contiguous: the samples of cloud pixel `c` are
-/// `offsets[c]..offsets[c + 1]`.
+/// A ray's masses sum to its density depth tau(T), exactly: the density is a cubic inside each
+/// cell, and the rule integrates cubics exactly. Storage is contiguous: the samples of cloud
+/// pixel `c` are `offsets[c]..offsets[c + 1]`.
 #[derive(Clone, Debug, Default)]
 pub struct ViewSamples {
     width: usize,
@@ -40,24 +51,21 @@ pub struct ViewSamples {
     view_depth: Vec<f64>,
     offsets: Vec<u32>,
     mass: Vec<f32>,
-    sun_start: Vec<f32>,
-    sun_end: Vec<f32>,
+    path_depth: Vec<f32>,
 }
 
-/// One view sample: a segment of constant density.
+/// One view sample: a node of the view ray's quadrature.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ViewSample {
-    /// Density mass `rho * length` (the segment's share of tau).
+    /// Quadrature mass: the node's weight times the density there (its share of tau).
     pub mass: f32,
-    /// Sun density depth at the segment's first point.
-    pub sun_start: f32,
-    /// Sun density depth at the segment's last point.
-    pub sun_end: f32,
+    /// Density depth of the light's path through the node: toward the sun plus toward the camera.
+    pub path_depth: f32,
 }
 
 impl ViewSamples {
-    /// Marches every pixel's ray of `camera` through `medium`, recording the samples of the
-    /// pixels whose ray meets the cloud.
+    /// Marches every pixel's ray of `camera` through `medium` cell by cell, recording the
+    /// samples of the pixels whose ray meets the cloud.
     ///
     /// # Errors
     /// [`LightpathError::TooLarge`] when the samples exceed 2^32.
@@ -68,46 +76,25 @@ impl ViewSamples {
         config: &ViewConfig,
     ) -> Result<Self, LightpathError> {
         let grid = medium.grid();
-        let step = config.step.max(1e-3) * grid.voxel_size().min_element();
+        let max_piece = config.max_piece(grid.voxel_size().min_element());
         let (width, height) = (camera.width(), camera.height());
         let march_pixel = |x: usize, y: usize, chunk: &mut ChunkSamples| {
             let direction = camera.ray_direction(x, y);
             let first = chunk.mass.len();
-            let mut depth = 0.0f64;
-            // Consecutive segments share an end point: look its sun depth up once.
-            let mut last_end: Option<(f64, f64)> = None;
-            medium.march(
-                camera.position(),
-                direction,
-                0.0,
-                f64::INFINITY,
-                step,
-                |segment| {
-                    let t_end = segment.t_start + segment.length;
-                    if segment.mass <= 0.0 {
-                        last_end = None;
-                        return;
-                    }
-                    let sun_start = match last_end {
-                        Some((t, depth)) if t == segment.t_start => depth,
-                        _ => sun.at_refined(grid, segment.start),
-                    };
-                    let sun_end = sun.at_refined(grid, segment.end);
-                    last_end = Some((t_end, sun_end));
-                    depth += segment.mass;
-                    chunk.mass.push(segment.mass as f32);
-                    chunk.sun_start.push(sun_start as f32);
-                    chunk.sun_end.push(sun_end as f32);
-                },
-            );
+            let origin = camera.position();
+            let mut cursor = sun.cursor(grid);
+            let depth = march_nodes(medium, origin, direction, max_piece, |t, mass, view| {
+                let sun_depth = cursor.at(origin + direction * t);
+                chunk.mass.push(mass as f32);
+                chunk.path_depth.push((view + sun_depth) as f32);
+            });
             if depth > CLOUD_DEPTH_THRESHOLD {
                 chunk.pixels.push((y * width + x) as u32);
                 chunk.view_depth.push(depth);
                 chunk.counts.push((chunk.mass.len() - first) as u32);
             } else {
                 chunk.mass.truncate(first);
-                chunk.sun_start.truncate(first);
-                chunk.sun_end.truncate(first);
+                chunk.path_depth.truncate(first);
             }
         };
         // Square tiles in parallel: the rays of a tile stay close together, so their sun-depth
@@ -128,6 +115,15 @@ impl ViewSamples {
                 chunk
             })
             .collect();
+        Self::from_chunks(width, height, &chunks)
+    }
+
+    /// The samples gathered by tiles, put in row-major order of their pixels.
+    fn from_chunks(
+        width: usize,
+        height: usize,
+        chunks: &[ChunkSamples],
+    ) -> Result<Self, LightpathError> {
         let total: usize = chunks.iter().map(|r| r.mass.len()).sum();
         if total > u32::MAX as usize {
             return Err(LightpathError::TooLarge(format!(
@@ -152,8 +148,7 @@ impl ViewSamples {
         samples.offsets.reserve_exact(order.len() + 1);
         samples.offsets.push(0);
         samples.mass.reserve_exact(total);
-        samples.sun_start.reserve_exact(total);
-        samples.sun_end.reserve_exact(total);
+        samples.path_depth.reserve_exact(total);
         for (pixel, chunk_idx, idx, first) in order {
             let chunk = &chunks[chunk_idx];
             let range = first..first + chunk.counts[idx] as usize;
@@ -161,9 +156,8 @@ impl ViewSamples {
             samples.view_depth.push(chunk.view_depth[idx]);
             samples.mass.extend_from_slice(&chunk.mass[range.clone()]);
             samples
-                .sun_start
-                .extend_from_slice(&chunk.sun_start[range.clone()]);
-            samples.sun_end.extend_from_slice(&chunk.sun_end[range]);
+                .path_depth
+                .extend_from_slice(&chunk.path_depth[range]);
             samples.offsets.push(samples.mass.len() as u32);
         }
         Ok(samples)
@@ -171,10 +165,10 @@ impl ViewSamples {
 
     /// The samples of the cloud pixels numbered `pixels` (indices into
     /// [`ViewSamples::cloud_pixels`], in that order; all of them when `None`), with every run of
-    /// `factor` consecutive samples of a pixel merged into one: masses summed, the sun depth
-    /// taken from the run's first start to its last end. Like marching at `factor` times the
-    /// step, for a fraction of the cost and no new march: what a coarse search needs before a
-    /// fine one. `factor` 0 or 1 copies the samples unmerged.
+    /// `factor` consecutive samples of a pixel merged into one: masses summed, the path depth
+    /// their mass-weighted mean. Like sampling at `factor` times the step, for a fraction of the
+    /// cost and no new march: what a coarse search needs before a fine one. `factor` 0 or 1
+    /// copies the samples unmerged.
     ///
     /// # Panics
     /// When a number in `pixels` is not a cloud pixel's.
@@ -194,12 +188,25 @@ impl ViewSamples {
         };
         out.offsets.push(0);
         for &idx in &picked {
-            let (mass, sun_start, sun_end) = self.samples(idx);
-            for run in (0..mass.len()).step_by(factor) {
-                let last = (run + factor).min(mass.len()) - 1;
-                out.mass.push(mass[run..=last].iter().sum());
-                out.sun_start.push(sun_start[run]);
-                out.sun_end.push(sun_end[last]);
+            let (mass, path_depth) = self.samples(idx);
+            if factor == 1 {
+                out.mass.extend_from_slice(mass);
+                out.path_depth.extend_from_slice(path_depth);
+            } else {
+                for (run_mass, run_depth) in mass.chunks(factor).zip(path_depth.chunks(factor)) {
+                    let total: f64 = run_mass.iter().map(|&m| f64::from(m)).sum();
+                    let weighted: f64 = run_mass
+                        .iter()
+                        .zip(run_depth)
+                        .map(|(&m, &d)| f64::from(m) * f64::from(d))
+                        .sum();
+                    out.mass.push(total as f32);
+                    out.path_depth.push(if total > 0.0 {
+                        (weighted / total) as f32
+                    } else {
+                        run_depth[0]
+                    });
+                }
             }
             out.offsets.push(out.mass.len() as u32);
         }
@@ -232,10 +239,9 @@ impl ViewSamples {
         for &pixel in pixels {
             let idx = index_of[pixel as usize];
             if idx != u32::MAX {
-                let (mass, sun_start, sun_end) = self.samples(idx as usize);
+                let (mass, path_depth) = self.samples(idx as usize);
                 out.mass.extend_from_slice(mass);
-                out.sun_start.extend_from_slice(sun_start);
-                out.sun_end.extend_from_slice(sun_end);
+                out.path_depth.extend_from_slice(path_depth);
                 out.view_depth.push(self.view_depth[idx as usize]);
             } else {
                 out.view_depth.push(0.0);
@@ -272,26 +278,20 @@ impl ViewSamples {
         &self.view_depth
     }
 
-    /// The density masses, sun depths at the starts and sun depths at the ends of the samples of
-    /// cloud pixel number `cloud_idx` (an index into [`ViewSamples::cloud_pixels`]), front to back.
+    /// The quadrature masses and the path depths of the samples of cloud pixel number
+    /// `cloud_idx` (an index into [`ViewSamples::cloud_pixels`]), front to back.
     #[inline]
-    pub fn samples(&self, cloud_idx: usize) -> (&[f32], &[f32], &[f32]) {
+    pub fn samples(&self, cloud_idx: usize) -> (&[f32], &[f32]) {
         let range = self.offsets[cloud_idx] as usize..self.offsets[cloud_idx + 1] as usize;
-        (
-            &self.mass[range.clone()],
-            &self.sun_start[range.clone()],
-            &self.sun_end[range],
-        )
+        (&self.mass[range.clone()], &self.path_depth[range])
     }
 
     /// The samples of cloud pixel number `cloud_idx`, front to back.
     pub fn pixel_samples(&self, cloud_idx: usize) -> impl Iterator<Item = ViewSample> + '_ {
-        let (mass, sun_start, sun_end) = self.samples(cloud_idx);
-        (0..mass.len()).map(move |i| ViewSample {
-            mass: mass[i],
-            sun_start: sun_start[i],
-            sun_end: sun_end[i],
-        })
+        let (mass, path_depth) = self.samples(cloud_idx);
+        mass.iter()
+            .zip(path_depth)
+            .map(|(&mass, &path_depth)| ViewSample { mass, path_depth })
     }
 
     /// Total number of stored samples.
@@ -301,7 +301,7 @@ impl ViewSamples {
 
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
-        4 * (self.cloud_pixels.len() + self.offsets.len() + 3 * self.mass.len())
+        4 * (self.cloud_pixels.len() + self.offsets.len() + 2 * self.mass.len())
             + 8 * self.view_depth.len()
     }
 
@@ -315,6 +315,31 @@ impl ViewSamples {
     }
 }
 
+/// Calls `node(t, mass, view_depth)` for the quadrature nodes of non-zero density along
+/// `origin + t * direction` (pieces of at most `max_piece`, [`crate::GAUSS3`] on each): the
+/// node's ray parameter, its quadrature mass, and the exact view depth tau up to it. Returns the
+/// ray's density depth tau(T), the sum of its pieces' exact masses.
+#[inline]
+fn march_nodes(
+    medium: &Medium<'_>,
+    origin: DVec3,
+    direction: DVec3,
+    max_piece: f64,
+    mut node: impl FnMut(f64, f64, f64),
+) -> f64 {
+    let mut depth = 0.0f64;
+    medium.march_cells(origin, direction, 0.0, f64::INFINITY, max_piece, |piece| {
+        for (u, mass, to) in piece.gauss_nodes() {
+            if mass > 0.0 {
+                node(piece.t_start + u, mass, depth + to);
+            }
+        }
+        depth += piece.mass();
+        true
+    });
+    depth
+}
+
 /// Side of the square pixel tiles [`ViewSamples::new`] hands to its threads.
 const VIEW_TILE: usize = 16;
 
@@ -325,17 +350,16 @@ struct ChunkSamples {
     view_depth: Vec<f64>,
     counts: Vec<u32>,
     mass: Vec<f32>,
-    sun_start: Vec<f32>,
-    sun_end: Vec<f32>,
+    path_depth: Vec<f32>,
 }
 
-/// Which pixels of `camera` see the cloud (row major): the rays whose density depth, marched
-/// with segments of at most `config.step` voxels, exceeds [`CLOUD_DEPTH_THRESHOLD`]. Each ray
-/// stops as soon as it does, so this costs far less than [`ViewSamples::new`]; at the same step
-/// it gives the same pixels.
+/// Which pixels of `camera` see the cloud (row major): the rays whose density depth, summed
+/// over the pieces [`ViewSamples::new`] makes at `config.step`, exceeds
+/// [`CLOUD_DEPTH_THRESHOLD`]. Each ray stops as soon as it does, so this costs far less than
+/// [`ViewSamples::new`]; at the same step it gives the same pixels.
 pub fn cloud_pixels(medium: &Medium<'_>, camera: &Camera, config: &ViewConfig) -> Vec<bool> {
     let grid = medium.grid();
-    let step = config.step.max(1e-3) * grid.voxel_size().min_element();
+    let max_piece = config.max_piece(grid.voxel_size().min_element());
     let (width, height) = (camera.width(), camera.height());
     (0..width * height)
         .into_par_iter()
@@ -343,16 +367,14 @@ pub fn cloud_pixels(medium: &Medium<'_>, camera: &Camera, config: &ViewConfig) -
         .map(|p| {
             let direction = camera.ray_direction(p % width, p / width);
             let mut depth = 0.0f64;
-            medium.march_while(
+            medium.march_cells(
                 camera.position(),
                 direction,
                 0.0,
                 f64::INFINITY,
-                step,
-                |segment| {
-                    if segment.mass > 0.0 {
-                        depth += segment.mass;
-                    }
+                max_piece,
+                |piece| {
+                    depth += piece.mass();
                     depth <= CLOUD_DEPTH_THRESHOLD
                 },
             );
@@ -361,11 +383,11 @@ pub fn cloud_pixels(medium: &Medium<'_>, camera: &Camera, config: &ViewConfig) -
         .collect()
 }
 
-/// The sun-independent part of [`ViewSamples`] for chosen pixels: where each view segment lies
-/// and its density mass. A search over sun directions marches the view rays once, keeps their
-/// paths, and only looks up the sun depth along them for each direction it tries
-/// ([`ViewPaths::samples`]), which gives exactly what [`ViewSamples::new`] gives for those
-/// pixels.
+/// The sun-independent part of [`ViewSamples`] for chosen pixels: where each view sample lies,
+/// its quadrature mass and the view depth up to it. A search over sun directions marches the
+/// view rays once, keeps their paths, and only looks up the sun depth along them for each
+/// direction it tries ([`ViewPaths::samples`]), which gives exactly what [`ViewSamples::new`]
+/// gives for those pixels.
 #[derive(Clone, Debug, Default)]
 pub struct ViewPaths {
     width: usize,
@@ -375,8 +397,8 @@ pub struct ViewPaths {
     directions: Vec<DVec3>,
     view_depth: Vec<f64>,
     offsets: Vec<u32>,
-    t_start: Vec<f64>,
-    length: Vec<f64>,
+    t: Vec<f64>,
+    node_depth: Vec<f64>,
     mass: Vec<f32>,
 }
 
@@ -386,7 +408,7 @@ impl ViewPaths {
     /// cloud, in the order given.
     ///
     /// # Errors
-    /// [`LightpathError::TooLarge`] when the segments exceed 2^32.
+    /// [`LightpathError::TooLarge`] when the samples exceed 2^32.
     pub fn new(
         medium: &Medium<'_>,
         camera: &Camera,
@@ -394,7 +416,7 @@ impl ViewPaths {
         config: &ViewConfig,
     ) -> Result<Self, LightpathError> {
         let grid = medium.grid();
-        let step = config.step.max(1e-3) * grid.voxel_size().min_element();
+        let max_piece = config.max_piece(grid.voxel_size().min_element());
         let (width, height) = (camera.width(), camera.height());
         type Path = (u32, DVec3, f64, Vec<(f64, f64, f32)>);
         let paths: Vec<Option<Path>> = pixels
@@ -405,22 +427,15 @@ impl ViewPaths {
                     return None;
                 }
                 let direction = camera.ray_direction(index % width, index / width);
-                let mut segments = Vec::new();
-                let mut depth = 0.0f64;
-                medium.march(
+                let mut nodes = Vec::new();
+                let depth = march_nodes(
+                    medium,
                     camera.position(),
                     direction,
-                    0.0,
-                    f64::INFINITY,
-                    step,
-                    |segment| {
-                        if segment.mass > 0.0 {
-                            depth += segment.mass;
-                            segments.push((segment.t_start, segment.length, segment.mass as f32));
-                        }
-                    },
+                    max_piece,
+                    |t, mass, view| nodes.push((t, view, mass as f32)),
                 );
-                (depth > CLOUD_DEPTH_THRESHOLD).then_some((pixel, direction, depth, segments))
+                (depth > CLOUD_DEPTH_THRESHOLD).then_some((pixel, direction, depth, nodes))
             })
             .collect();
         let total: usize = paths.iter().flatten().map(|p| p.3.len()).sum();
@@ -436,13 +451,13 @@ impl ViewPaths {
             ..Self::default()
         };
         out.offsets.push(0);
-        for (pixel, direction, depth, segments) in paths.into_iter().flatten() {
+        for (pixel, direction, depth, nodes) in paths.into_iter().flatten() {
             out.cloud_pixels.push(pixel);
             out.directions.push(direction);
             out.view_depth.push(depth);
-            for (t_start, length, mass) in segments {
-                out.t_start.push(t_start);
-                out.length.push(length);
+            for (t, view, mass) in nodes {
+                out.t.push(t);
+                out.node_depth.push(view);
                 out.mass.push(mass);
             }
             out.offsets.push(out.mass.len() as u32);
@@ -455,53 +470,43 @@ impl ViewPaths {
         &self.cloud_pixels
     }
 
-    /// Number of stored segments.
+    /// Number of stored samples.
     pub fn segment_count(&self) -> usize {
         self.mass.len()
     }
 
     /// The view samples of the kept pixels under `sun`: the sun depth looked up at every
-    /// segment's ends (shared ends once), as [`ViewSamples::new`] does. The result's cloud pixels
-    /// are [`ViewPaths::cloud_pixels`], in their order.
+    /// sample, as [`ViewSamples::new`] does. The result's cloud pixels are
+    /// [`ViewPaths::cloud_pixels`], in their order.
     pub fn samples(&self, grid: &DensityGrid, sun: &SunDepth) -> ViewSamples {
-        let per_pixel: Vec<(Vec<f32>, Vec<f32>)> = (0..self.cloud_pixels.len())
-            .into_par_iter()
-            .map(|idx| {
-                let range = self.offsets[idx] as usize..self.offsets[idx + 1] as usize;
-                let direction = self.directions[idx];
-                let mut sun_start = Vec::with_capacity(range.len());
-                let mut sun_end = Vec::with_capacity(range.len());
-                let mut last_end: Option<(f64, f64)> = None;
-                for s in range {
-                    let t_start = self.t_start[s];
-                    let t_end = t_start + self.length[s];
-                    let start_depth = match last_end {
-                        Some((t, depth)) if t == t_start => depth,
-                        _ => sun.at_refined(grid, self.origin + direction * t_start),
-                    };
-                    let end_depth = sun.at_refined(grid, self.origin + direction * t_end);
-                    last_end = Some((t_end, end_depth));
-                    sun_start.push(start_depth as f32);
-                    sun_end.push(end_depth as f32);
-                }
-                (sun_start, sun_end)
-            })
-            .collect();
-        let mut samples = ViewSamples {
+        let mut path_depth = vec![0.0f32; self.mass.len()];
+        let mut rest = path_depth.as_mut_slice();
+        let mut per_pixel = Vec::with_capacity(self.cloud_pixels.len());
+        for idx in 0..self.cloud_pixels.len() {
+            let len = (self.offsets[idx + 1] - self.offsets[idx]) as usize;
+            let (mine, others) = rest.split_at_mut(len);
+            per_pixel.push((idx, mine));
+            rest = others;
+        }
+        per_pixel.into_par_iter().for_each(|(idx, out)| {
+            let first = self.offsets[idx] as usize;
+            let direction = self.directions[idx];
+            let mut cursor = sun.cursor(grid);
+            for (offset, value) in out.iter_mut().enumerate() {
+                let s = first + offset;
+                let point = self.origin + direction * self.t[s];
+                *value = (self.node_depth[s] + cursor.at(point)) as f32;
+            }
+        });
+        ViewSamples {
             width: self.width,
             height: self.height,
             cloud_pixels: self.cloud_pixels.clone(),
             view_depth: self.view_depth.clone(),
             offsets: self.offsets.clone(),
             mass: self.mass.clone(),
-            sun_start: Vec::with_capacity(self.mass.len()),
-            sun_end: Vec::with_capacity(self.mass.len()),
-        };
-        for (start, end) in per_pixel {
-            samples.sun_start.extend_from_slice(&start);
-            samples.sun_end.extend_from_slice(&end);
+            path_depth,
         }
-        samples
     }
 }
 
@@ -573,7 +578,8 @@ mod tests {
         // The early-stopping march finds the same cloud pixels.
         assert_eq!(cloud_pixels(&medium, &camera, &config), full.cloud_mask());
 
-        // Merging: a chosen subset in its order, runs of 3 summed, the depths kept.
+        // Merging: a chosen subset in its order, runs of 3 summed, the depths their weighted
+        // mean.
         let chosen: Vec<u32> = (0..full.cloud_pixel_count() as u32)
             .step_by(2)
             .rev()
@@ -584,14 +590,26 @@ mod tests {
             let c = c as usize;
             assert_eq!(merged.cloud_pixels()[m], full.cloud_pixels()[c]);
             assert_eq!(merged.view_depths()[m], full.view_depths()[c]);
-            let (mass, start, end) = full.samples(c);
-            let (merged_mass, merged_start, merged_end) = merged.samples(m);
+            let (mass, depth) = full.samples(c);
+            let (merged_mass, merged_depth) = merged.samples(m);
             assert_eq!(merged_mass.len(), mass.len().div_ceil(3));
             for (run, chunk) in mass.chunks(3).enumerate() {
-                assert_eq!(merged_mass[run], chunk.iter().sum::<f32>());
-                assert_eq!(merged_start[run], start[3 * run]);
-                assert_eq!(merged_end[run], end[3 * run + chunk.len() - 1]);
+                let total: f64 = chunk.iter().map(|&m| f64::from(m)).sum();
+                assert!((f64::from(merged_mass[run]) - total).abs() <= 1e-6 * total);
+                let lo = depth[3 * run..3 * run + chunk.len()]
+                    .iter()
+                    .fold(f32::MAX, |a, &b| a.min(b));
+                let hi = depth[3 * run..3 * run + chunk.len()]
+                    .iter()
+                    .fold(0.0f32, |a, &b| a.max(b));
+                assert!(
+                    merged_depth[run] >= lo * (1.0 - 1e-6)
+                        && merged_depth[run] <= hi * (1.0 + 1e-6)
+                );
             }
+            // The masses sum to the view depth (the rule is exact for the cubic in each cell).
+            let total: f64 = mass.iter().map(|&m| f64::from(m)).sum();
+            assert!((total - full.view_depths()[c]).abs() <= 1e-5 * total);
         }
         let unmerged = full.merged(None, 1);
         for c in 0..full.cloud_pixel_count() {

@@ -55,7 +55,8 @@ fn zero_extinction_is_the_kappa_to_zero_limit() {
 
 #[test]
 fn huge_extinction_is_the_opaque_limit() {
-    // Sun behind the camera: the sun term is beta / (2 kappa), the ambient I_m / kappa, no sky.
+    // Sun behind the camera: the sun term is beta / (2 kappa), the ambient I_m / kappa, no sky
+    // (every ray walked to its end: the early exit would let 1e-5 of the sky through).
     let kappa = 1e4;
     let scene = scene(DVec3::NEG_Z, 1.0);
     let params = Params {
@@ -64,7 +65,11 @@ fn huge_extinction_is_the_opaque_limit() {
         ambient: 0.3,
         air_extinction: [0.0, 1.0, 50.0],
     };
-    let image = scene.render(&params, &RenderConfig::default());
+    let config = RenderConfig {
+        exit_transmittance: 0.0,
+        ..RenderConfig::default()
+    };
+    let image = scene.render(&params, &config);
     for c in 0..3 {
         let sky = [0.2, 0.4, 0.8][c];
         let cloud = 0.9 / (2.0 * kappa) + 0.3 / kappa;

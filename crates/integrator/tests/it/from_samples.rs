@@ -40,9 +40,14 @@ fn an_image_from_the_samples_is_the_render_of_the_same_paths() {
         sky: &sky,
         air_distance: 1.3,
     };
+    // The render's own nodes, as the samples hold them (no adaptive placement).
+    let same_nodes = RenderConfig {
+        adaptive_nodes: false,
+        ..RenderConfig::default()
+    };
     let no_exit = RenderConfig {
         exit_transmittance: 0.0,
-        ..RenderConfig::default()
+        ..same_nodes
     };
     let samples = ViewSamples::new(
         &medium,
@@ -60,7 +65,7 @@ fn an_image_from_the_samples_is_the_render_of_the_same_paths() {
             ambient,
             air_extinction: [0.3, 0.6, 1.1],
         };
-        for config in [RenderConfig::default(), no_exit] {
+        for config in [same_nodes, no_exit] {
             let marched = render(&setup, &params, &config).unwrap();
             let from_samples = render_samples(&setup, &samples, &params, &config).unwrap();
             assert_eq!(from_samples.cloud, marched.cloud);
@@ -78,8 +83,8 @@ fn an_image_from_the_samples_is_the_render_of_the_same_paths() {
                     worst = worst.max(f64::from((a[c] - b[c]).abs()) / scale);
                 }
             }
-            // The same segments, sun depths rounded to f32 and summed another way; with the
-            // render's early exit, also what it leaves out (at most 1e-5 of the sky).
+            // The same nodes, path depths rounded to f32; with the render's early exit, also
+            // what it leaves out (at most 1e-5 of the sky).
             let bound = if config.exit_transmittance > 0.0 {
                 2e-5
             } else {

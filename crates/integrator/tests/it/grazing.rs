@@ -385,21 +385,19 @@ proptest! {
                 line_density_depth(&scene.grid, camera.position(), direction, t_exit)
             });
 
-        // The render's march at its default step, without the early exit (kappa = 0): segments
-        // start and end on centre planes and faces, so the midpoint rule is exact on this line.
+        // The render's walk at its default step, without the early exit (kappa = 0): each
+        // cell's piece is integrated exactly.
         let config = RenderConfig::default();
         let medium = Medium::new(&scene.grid, Some(&scene.occupancy));
         let sun_depth =
             SunDepth::new(&medium, scene.sun_direction, &SunDepthConfig::default()).unwrap();
-        let step = config.step * scene.grid.voxel_size().min_element();
         let terms = ray_terms(
             &medium,
             &sun_depth,
             camera.position(),
             direction,
             0.0,
-            step,
-            config.exit_transmittance,
+            &config,
         );
         prop_assert!(
             (terms.view_depth - exact).abs() <= 2e-7 * exact,

@@ -1,6 +1,8 @@
-//! Integration tests of the integrator: closed forms, a plain fine-step reference, extremes.
+//! Integration tests of the integrator: closed forms, a plain fine-step reference, the
+//! independent reference renderer, extremes.
 #![allow(missing_docs)]
 
+mod against_reference;
 mod closed_forms;
 mod extremes;
 mod from_samples;

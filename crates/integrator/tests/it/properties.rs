@@ -228,8 +228,8 @@ proptest! {
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
 
-    /// The search's evaluator, fed view samples marched at the renderer's step, reproduces the
-    /// full-quality render: the bound is f32 storage of the samples and terms, 1e-4 relative
+    /// The search's evaluator, fed view samples made at the renderer's step, reproduces the
+    /// full-quality render with the same nodes (no adaptive placement): the bound is f32 storage of the samples and terms, 1e-4 relative
     /// (or 1e-6 absolute) per channel.
     #[test]
     fn evaluator_equals_the_full_quality_render(
@@ -271,7 +271,7 @@ proptest::proptest! {
             air_distance: 1.0,
         };
         let params = Params { extinction, albedo, ambient, air_extinction: [air, 0.5 * air, 0.1] };
-        let config = RenderConfig::default();
+        let config = RenderConfig { adaptive_nodes: false, ..RenderConfig::default() };
         let image = render(&setup, &params, &config).unwrap();
         let samples =
             ViewSamples::new(&medium, &camera, &sun_depth, &ViewConfig { step: config.step }).unwrap();

@@ -518,7 +518,9 @@ proptest! {
         let max = max_density(&grid);
         let bounds = grid.world_bounds();
         let near_field = SunDepthConfig::default().near_field * grid.voxel_size().min_element();
-        let sun_limit = max * (bounds.size().length() + near_field) * (1.0 + 1e-6);
+        // A sample's path depth: toward the sun plus toward the camera, each at most the
+        // densest voxel over the box's diagonal.
+        let sun_limit = max * (2.0 * bounds.size().length() + near_field) * (1.0 + 1e-6);
 
         let found = samples.cloud_pixels().iter().position(|&p| p as usize == centre);
         if expected > CLOUD_DEPTH_THRESHOLD * (1.0 + 1e-6) {
@@ -543,13 +545,11 @@ proptest! {
                 "pixel ({}, {}): view depth {} vs exact {} (bound {})", x, y, depth, exact, bound
             );
             for sample in samples.pixel_samples(idx) {
-                for value in [sample.sun_start, sample.sun_end] {
-                    let value = f64::from(value);
-                    prop_assert!(
-                        value.is_finite() && value >= 0.0 && value <= sun_limit,
-                        "sun depth {} (limit {})", value, sun_limit
-                    );
-                }
+                let value = f64::from(sample.path_depth);
+                prop_assert!(
+                    value.is_finite() && value >= 0.0 && value <= sun_limit,
+                    "path depth {} (limit {})", value, sun_limit
+                );
                 prop_assert!(sample.mass.is_finite() && sample.mass > 0.0);
             }
         }

@@ -78,10 +78,12 @@ fn sun_depth_matches_a_fine_step_integral() {
             "sun {sun}: {n} points, relative RMSE {rel_rmse:.2e}, worst absolute error {worst:.2e}"
         );
         assert!(n > 500);
-        assert!(rel_rmse < 2e-3, "relative RMSE {rel_rmse}");
+        // Measured: 1.5e-8 overhead (the depth is piecewise bilinear across axis-aligned rays,
+        // read linearly), 4.2e-5 and 1.1e-4 oblique.
+        assert!(rel_rmse < 2.5e-4, "relative RMSE {rel_rmse}");
         // The worst points sit on shadow edges, where the depth changes sharply across sun
-        // rays and the lattice interpolates bilinearly (measured: 0.041 for the oblique sun).
-        assert!(worst < 0.08, "worst absolute error {worst}");
+        // rays (measured: 4.1e-3 for the low oblique sun).
+        assert!(worst < 1e-2, "worst absolute error {worst}");
     }
 }
 

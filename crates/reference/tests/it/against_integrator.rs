@@ -48,7 +48,7 @@ fn compare(reference: &ReferenceImage, image: &Image) -> (f64, f64, usize) {
 }
 
 /// cloudfit's render of `scene` with its sun-depth lattice at `lattice_spacing` (and `substeps`
-/// steps a spacing) and its view rays marched at `step`.
+/// planes a spacing) and its view rays sampled at `step`.
 fn cloudfit_render(
     scene: &ReferenceScene<'_>,
     params: &ReferenceParams,
@@ -123,8 +123,8 @@ fn agrees_with_cloudfit_render_and_its_refinement_converges_to_it() {
         assert!(count > 300, "{count} cloud pixels");
         assert!(rms < 6e-3, "relative RMS {rms:.2e}");
         assert!(worst < 4e-2, "worst relative {worst:.2e}");
-        // A quarter of the lattice spacing and step: cloudfit's image closes in on ours.
-        let fine = cloudfit_render(&scene, &params, 0.125, 4, 0.03125);
+        // Half the lattice spacing, a quarter of the step: cloudfit's image closes in on ours.
+        let fine = cloudfit_render(&scene, &params, 0.25, 1, 0.03125);
         let (fine_rms, fine_worst, _) = compare(&reference, &fine);
         println!(
             "sun {sun_direction}, cloudfit refined 4x: relative RMS {fine_rms:.2e}, worst {fine_worst:.2e}"
