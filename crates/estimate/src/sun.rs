@@ -1139,6 +1139,8 @@ mod recovery {
         }
     }
 
+    /// On the photo's radiance before rounding, the linear fit at the true sun and extinction
+    /// is exact up to f32 storage; the rounding to 8-bit codes alone moves air by ~0.3 %.
     #[test]
     fn pixel_fit_at_the_true_sun_recovers_the_parameters() {
         let case = small_case();
@@ -1174,7 +1176,7 @@ mod recovery {
             kept,
             spec.width,
             1,
-            |i| case.photo[kept[i] as usize].map(srgb_decode),
+            |i| case.radiance[kept[i] as usize],
             |i| sky_image[kept[i] as usize],
         );
         assert_eq!(positions.len(), kept.len());
@@ -1185,7 +1187,7 @@ mod recovery {
         let fit = fit_linear(&sums, &ranges);
         let (albedo, ambient) = (fit.albedo, fit.ambient);
         let air = fit.transmittance.map(|t| -t.ln());
-        let close = |a: f64, b: f64| (a / b - 1.0).abs() < 0.002;
+        let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-5;
         assert!(close(albedo, spec.truth.albedo), "{albedo}");
         assert!(close(ambient, spec.truth.ambient), "{ambient}");
         for c in 0..3 {
