@@ -192,7 +192,8 @@ impl<'a> PixelEvaluator<'a> {
 }
 
 /// How many sub-pixel rays a side a pixel needs: as many as the voxels one pixel spans at the
-/// cloud, doubled (two rays a voxel resolve the trilinear density's detail), from 1 to
+/// cloud, doubled (two rays a voxel resolve the trilinear density's detail), from
+/// [`MIN_SUPERSAMPLING`] (the cloud's silhouette crosses pixels however coarse its detail) to
 /// [`MAX_SUPERSAMPLING`].
 pub fn supersampling(camera: &Camera, grid: &DensityGrid, fov_y_deg: f64) -> usize {
     let Some(bounds) = grid.nonempty_bounds() else {
@@ -201,8 +202,13 @@ pub fn supersampling(camera: &Camera, grid: &DensityGrid, fov_y_deg: f64) -> usi
     let distance = (0.5 * (bounds.min + bounds.max) - camera.position()).length();
     let pixel = distance * 2.0 * (0.5 * fov_y_deg.to_radians()).tan() / camera.height() as f64;
     let voxels_per_pixel = pixel / grid.voxel_size().min_element().max(1e-300);
-    ((2.0 * voxels_per_pixel).ceil() as usize).clamp(1, MAX_SUPERSAMPLING)
+    ((2.0 * voxels_per_pixel).ceil() as usize).clamp(MIN_SUPERSAMPLING, MAX_SUPERSAMPLING)
 }
+
+/// The fewest sub-pixel rays a side [`supersampling`] asks for: where the silhouette crosses a
+/// pixel, 2 x 2 rays miss its covered share by up to a quarter, which the fit reads as
+/// regressor noise (docs/PERFORMANCE.md, "Sub-pixel rays").
+pub const MIN_SUPERSAMPLING: usize = 3;
 
 /// The most sub-pixel rays a side [`supersampling`] asks for.
 pub const MAX_SUPERSAMPLING: usize = 4;

@@ -123,9 +123,10 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         let photo = photo::case_photo(&case, &grid, &root.join("cache"))?;
         let dir = root.join("cases").join(&case.name);
         let files = photo::write_inputs(&case, &grid, &photo, &dir.join("input"))?;
-        let disagreement = render_disagreement(&case, &photo, &files, &dir)?;
+        let (disagreement, k) =
+            render_disagreement(&case, &photo, &files, &dir, options.sub_pixels)?;
         println!(
-            "{:<5} reference photo {}; cloudfit's render at the truth differs from it by {:.2e} relative RMS over the cloud",
+            "{:<5} reference photo {}; cloudfit's render at the truth ({k}x{k} rays a pixel) differs from it by {:.2e} relative RMS over the cloud",
             case.name,
             if photo.render_seconds > 0.0 {
                 format!("rendered in {:.0} s", photo.render_seconds)
@@ -278,15 +279,16 @@ fn row_label(case: &Case, mask: &str, method: Method) -> String {
 }
 
 /// The relative RMS difference, over the true mask's pixels and the channels, between the
-/// reference photo's radiance and cloudfit's full-quality render at the truth (one ray a
-/// pixel, through its centre).
+/// reference photo's radiance and cloudfit's full-quality render at the truth, as the estimate
+/// renders it (its sub-pixel rays, or `sub_pixels` a side); and that number of rays a side.
 fn render_disagreement(
     case: &Case,
     photo: &CasePhoto,
     files: &CaseFiles,
     dir: &Path,
-) -> anyhow::Result<f64> {
-    let job = EstimateJob {
+    sub_pixels: Option<usize>,
+) -> anyhow::Result<(f64, usize)> {
+    let mut job = EstimateJob {
         scene: files.scene.clone(),
         photo: files.photo.clone(),
         mask: Some(files.masks[0].clone()),
@@ -298,6 +300,7 @@ fn render_disagreement(
         precompute: PrecomputeConfig::default(),
         max_size: DEFAULT_MAX_SIZE,
     };
+    job.search.tuning.sub_pixels = sub_pixels;
     let inputs = EstimateInputs::load(&job)?;
     let setup = EstimateSetup::new(&job, &inputs, &mut |_| {})?;
     let image = setup.render(&case.truth)?;
@@ -316,7 +319,10 @@ fn render_disagreement(
             }
         }
     }
-    Ok((squares / count.max(1) as f64).sqrt())
+    Ok((
+        (squares / count.max(1) as f64).sqrt(),
+        setup.facts.sub_pixels,
+    ))
 }
 
 /// Every row of one case.
