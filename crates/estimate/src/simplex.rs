@@ -4,6 +4,31 @@
 /// A vertex: a point and the objective's value there.
 pub(crate) type Vertex<const N: usize> = ([f64; N], f64);
 
+/// The starting simplex around the evaluated vertex `start` in the unit box: one vertex `step`
+/// along each axis that `movable` allows (backwards where forwards would leave the box), the
+/// others left at the start; evaluated by `f` in axis order.
+pub(crate) fn axis_simplex<const N: usize>(
+    start: Vertex<N>,
+    step: f64,
+    movable: [bool; N],
+    f: &mut dyn FnMut(&[f64; N]) -> f64,
+) -> Vec<Vertex<N>> {
+    let mut simplex = Vec::with_capacity(N + 1);
+    simplex.push(start);
+    for axis in 0..N {
+        let mut x = start.0;
+        if movable[axis] {
+            x[axis] = if x[axis] + step <= 1.0 {
+                x[axis] + step
+            } else {
+                x[axis] - step
+            };
+        }
+        simplex.push((x, f(&x)));
+    }
+    simplex
+}
+
 /// Runs Nelder-Mead on `simplex` (`N + 1` evaluated vertices), in place, until the simplex is
 /// smaller than `tolerance` (the largest coordinate difference from the best vertex) or
 /// `keep_going(iteration, best value)` says no; the simplex is left sorted, best first.

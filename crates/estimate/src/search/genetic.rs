@@ -4,10 +4,11 @@
 use std::sync::Arc;
 
 use cloudfit_integrator::CloudTerms;
+use cloudfit_lightpath::ViewSamples;
 use rayon::prelude::*;
 
 use super::terms::TermCache;
-use super::{Genes, HistoryEntry, Phase, Problem, Progress, objective_for, stratified_subset};
+use super::{Genes, HistoryEntry, Phase, Problem, Progress, objective_for, stratified_pixels};
 use crate::pixel_rays::PixelEvaluator;
 use crate::{EstimateError, Evaluation, Metric};
 
@@ -57,6 +58,47 @@ fn densest_candidates(problem: &Problem<'_>) -> Option<Vec<u32>> {
     }
 }
 
+/// The compared pixels the genetic search scores (indices into the samples' pixels): the
+/// densest candidates where the paper's rule asks for them, a stratified subset of at most
+/// [`crate::Tuning::ga_pixels`], or all (`None`).
+fn ga_pixels(problem: &Problem<'_>) -> Option<Vec<u32>> {
+    let candidates = densest_candidates(problem);
+    stratified_pixels(
+        candidates.as_deref(),
+        problem.samples.len(),
+        problem.config.tuning.ga_pixels,
+    )
+}
+
+/// The rays the genetic search sums, when not all of `subset`'s: before a refinement it only
+/// has to find the right basin, so it may take one ray a pixel (the middle sub-pixel ray) and
+/// merge runs of samples, as if marched at a coarser step. Returns those samples (`None`: the
+/// problem's own) and the rays a pixel they hold.
+fn ga_rays(problem: &Problem<'_>, subset: Option<&[u32]>) -> (Option<ViewSamples>, usize) {
+    let config = problem.config;
+    let samples = problem.samples;
+    let merge = if config.tuning.refine {
+        config.tuning.ga_sample_merge
+    } else {
+        1
+    };
+    let centre_only = config.tuning.refine && samples.rays_per_pixel > 1;
+    let rays = if centre_only {
+        let all: Vec<u32> = (0..samples.len() as u32).collect();
+        Some(samples.middle_ray_indices(subset.unwrap_or(&all)))
+    } else {
+        subset.map(|s| samples.ray_indices(s))
+    };
+    let rays_per_pixel = if centre_only {
+        1
+    } else {
+        samples.rays_per_pixel
+    };
+    let merged =
+        (merge > 1 || centre_only).then(|| samples.rays.merged(rays.as_deref(), merge.max(1)));
+    (merged, rays_per_pixel)
+}
+
 /// Runs the genetic phase, each generation into `history` and `progress`.
 pub(super) fn run(
     problem: &Problem<'_>,
@@ -64,42 +106,13 @@ pub(super) fn run(
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<GeneticOutcome, EstimateError> {
     let config = problem.config;
-    let candidates = densest_candidates(problem);
-    let subset = match &candidates {
-        Some(c) => Some(match stratified_subset(c.len(), config.tuning.ga_pixels) {
-            Some(picked) => picked.iter().map(|&i| c[i as usize]).collect(),
-            None => c.clone(),
-        }),
-        None => stratified_subset(problem.samples.len(), config.tuning.ga_pixels),
-    };
+    let subset = ga_pixels(problem);
     let objective = |metric| objective_for(problem, subset.as_deref(), config.air_search(), metric);
     let ga_objective = objective(config.tuning.ga_metric);
     // Eq. 5 of the best individual, for the history, when the search scores by another metric.
     let ga_paper_objective = objective(Metric::Similarity);
-    // Before a refinement the genetic search only has to find the right basin: it may sum
-    // merged samples, as if marched at a coarser step.
-    let merge = if config.tuning.refine {
-        config.tuning.ga_sample_merge
-    } else {
-        1
-    };
     let samples = problem.samples;
-    // Before a refinement, one ray a pixel (its middle sub-pixel ray) finds the basin as well as
-    // all of them would, for a fraction of the work.
-    let centre_only = config.tuning.refine && samples.rays_per_pixel > 1;
-    let rays = if centre_only {
-        let all: Vec<u32> = (0..samples.len() as u32).collect();
-        Some(samples.middle_ray_indices(subset.as_deref().unwrap_or(&all)))
-    } else {
-        subset.as_deref().map(|s| samples.ray_indices(s))
-    };
-    let rays_per_pixel = if centre_only {
-        1
-    } else {
-        samples.rays_per_pixel
-    };
-    let merged_samples =
-        (merge > 1 || centre_only).then(|| samples.rays.merged(rays.as_deref(), merge.max(1)));
+    let (merged_samples, rays_per_pixel) = ga_rays(problem, subset.as_deref());
     let ga_evaluator = match (&merged_samples, &subset) {
         (Some(merged), _) => {
             PixelEvaluator::of_rays(merged, rays_per_pixel, config.tuning.evaluator)

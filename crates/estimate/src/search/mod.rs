@@ -245,6 +245,18 @@ fn objective_for(
     }
 }
 
+/// At most `max` of `candidates` (indices into the compared pixels; every one of the `n` when
+/// `None`), stratified as [`stratified_subset`] picks them; `None` when all `n` are kept.
+fn stratified_pixels(candidates: Option<&[u32]>, n: usize, max: usize) -> Option<Vec<u32>> {
+    match candidates {
+        Some(c) => Some(match stratified_subset(c.len(), max) {
+            Some(picked) => picked.iter().map(|&i| c[i as usize]).collect(),
+            None => c.to_vec(),
+        }),
+        None => stratified_subset(n, max),
+    }
+}
+
 /// A stratified subset of at most `max` of `n` cloud pixels: every k-th, so that the subset
 /// covers the image evenly (`None` when all are kept).
 fn stratified_subset(n: usize, max: usize) -> Option<Vec<u32>> {
@@ -331,57 +343,24 @@ pub fn search(
                     distance: f64::INFINITY,
                 })
                 .collect();
-        let full_panels = PanelCache::new(config.tuning.evaluator.interpolate_extinction);
-        let outcome = refine::run(
-            &problem,
-            starts,
-            &mut full_cache,
-            &full_panels,
-            genetic.generations,
-            &mut history,
-            progress,
-        );
-        let refined = outcome.winner.unwrap_or(refine::Refined {
+        let fallback = refine::Refined {
             genes,
             air_extinction: best.air_extinction,
             evaluations: 0,
             distance: f64::INFINITY,
-        });
-        evaluations += outcome.evaluations;
-        genes = refined.genes;
-        // Eq. 5 at the refined parameters, with the refined air extinctions.
-        let terms = full_cache.get(genes.extinction);
-        let channel_similarity = [0, 1, 2].map(|c| {
-            paper_objective.channel_similarity_at(
-                &terms,
-                genes.albedo,
-                genes.ambient,
-                c,
-                refined.air_extinction[c],
-            )
-        });
-        best = Evaluation {
-            similarity: channel_similarity.iter().sum::<f64>() / 3.0,
-            channel_similarity,
-            air_extinction: refined.air_extinction,
         };
-        if config.tuning.polish_evaluations > 0 {
-            let steps = genetic.generations + outcome.evaluations;
-            let polished = polish::run(
-                &problem,
-                &refined,
-                &mut full_cache,
-                &full_panels,
-                steps,
-                &mut history,
-                progress,
-            );
-            evaluations += polished.evaluations;
-            if polished.evaluation.similarity > best.similarity {
-                genes = polished.genes;
-                best = polished.evaluation;
-            }
-        }
+        let finished = refine_and_polish(
+            &problem,
+            &paper_objective,
+            starts,
+            fallback,
+            &mut full_cache,
+            genetic.generations,
+            &mut history,
+            progress,
+        );
+        (genes, best) = (finished.genes, finished.evaluation);
+        evaluations += finished.evaluations;
         refined_extinctions = full_cache.len();
     } else {
         refined_extinctions += full_cache.len();
@@ -404,6 +383,80 @@ pub fn search(
         ga_seconds: genetic.seconds,
         refine_seconds: total_seconds - genetic.seconds,
     })
+}
+
+/// What the refinement and the polish end at.
+struct Finished {
+    genes: Genes,
+    evaluation: Evaluation,
+    evaluations: usize,
+}
+
+/// The refinement from `starts` (or `fallback` when none converges), eq. 5 at its end with its
+/// own air extinctions, then the polish on eq. 5 where it is switched on and does better.
+#[allow(clippy::too_many_arguments)]
+fn refine_and_polish(
+    problem: &Problem<'_>,
+    paper_objective: &Objective,
+    starts: Vec<refine::Refined>,
+    fallback: refine::Refined,
+    full_cache: &mut TermCache<'_>,
+    generations: usize,
+    history: &mut Vec<HistoryEntry>,
+    progress: &mut dyn FnMut(&Progress),
+) -> Finished {
+    let config = problem.config;
+    let full_panels = PanelCache::new(config.tuning.evaluator.interpolate_extinction);
+    let outcome = refine::run(
+        problem,
+        starts,
+        full_cache,
+        &full_panels,
+        generations,
+        history,
+        progress,
+    );
+    let refined = outcome.winner.unwrap_or(fallback);
+    let mut evaluations = outcome.evaluations;
+    let mut genes = refined.genes;
+    // Eq. 5 at the refined parameters, with the refined air extinctions.
+    let terms = full_cache.get(genes.extinction);
+    let channel_similarity = [0, 1, 2].map(|c| {
+        paper_objective.channel_similarity_at(
+            &terms,
+            genes.albedo,
+            genes.ambient,
+            c,
+            refined.air_extinction[c],
+        )
+    });
+    let mut best = Evaluation {
+        similarity: channel_similarity.iter().sum::<f64>() / 3.0,
+        channel_similarity,
+        air_extinction: refined.air_extinction,
+    };
+    if config.tuning.polish_evaluations > 0 {
+        let steps = generations + outcome.evaluations;
+        let polished = polish::run(
+            problem,
+            &refined,
+            full_cache,
+            &full_panels,
+            steps,
+            history,
+            progress,
+        );
+        evaluations += polished.evaluations;
+        if polished.evaluation.similarity > best.similarity {
+            genes = polished.genes;
+            best = polished.evaluation;
+        }
+    }
+    Finished {
+        genes,
+        evaluation: best,
+        evaluations,
+    }
 }
 
 /// The refinement's distance (the earth mover's distance summed over the channels, in code

@@ -92,18 +92,9 @@ pub(super) fn run(
     // distance is, and the polish only settles where on the floor it peaks.
     let step = problem.grid_step();
     let reach = POLISH_REACH_STEPS * step;
-    let mut simplex: Vec<([f64; 3], f64)> = vec![(x0, f(&x0))];
-    for axis in 0..3 {
-        let mut x = x0;
-        if ranges[axis].width() > 0.0 {
-            x[axis] = if x[axis] + step <= 1.0 {
-                x[axis] + step
-            } else {
-                x[axis] - step
-            };
-        }
-        simplex.push((x, f(&x)));
-    }
+    let movable = ranges.map(|r| r.width() > 0.0);
+    let first = (x0, f(&x0));
+    let mut simplex = crate::simplex::axis_simplex(first, step, movable, &mut f);
     let mut iteration = 0;
     crate::simplex::minimise(
         &mut simplex,

@@ -12,7 +12,7 @@ use crate::pixel_rays::PixelEvaluator;
 
 use super::terms::{PanelCache, TermCache};
 use super::{
-    Genes, HistoryEntry, Phase, Problem, Progress, emd_similarity, sky_of, stratified_subset,
+    Genes, HistoryEntry, Phase, Problem, Progress, emd_similarity, sky_of, stratified_pixels,
 };
 
 /// A start or the outcome of a refinement.
@@ -228,6 +228,26 @@ fn refine_start(
     refined
 }
 
+/// The refinement's distance over `subset` of the compared pixels (all when `None`), with the
+/// photo's facts and the tuning's air search.
+fn transport_objective(
+    problem: &Problem<'_>,
+    subset: Option<&[u32]>,
+) -> crate::transport::TransportObjective {
+    let config = problem.config;
+    let mut objective = crate::transport::TransportObjective::new(
+        &problem.photo.over(subset),
+        sky_of(problem.sky_per_cloud_pixel, subset),
+        problem.sun_color,
+        problem.air_distance,
+        config.air_search().max,
+    );
+    objective.fit_sky_level = problem.facts.fit_sky_level;
+    objective.air_scan_pixels = config.tuning.refine_air_scan_pixels;
+    objective.air_narrowing = config.tuning.refine_air_narrowing;
+    objective
+}
+
 /// Nelder-Mead over (extinction, albedo, ambient), in coordinates scaled by each range, on the
 /// transport distance over at most `refine_pixels` of `candidates` (of every compared pixel
 /// when `None`), each channel's air extinction optimised inside every evaluation.
@@ -239,25 +259,12 @@ fn nelder_mead(
     on_step: &mut dyn FnMut(Step),
 ) -> Refined {
     let config = problem.config;
-    let subset = match candidates {
-        Some(c) => Some(
-            match stratified_subset(c.len(), config.tuning.refine_pixels) {
-                Some(picked) => picked.iter().map(|&i| c[i as usize]).collect(),
-                None => c.to_vec(),
-            },
-        ),
-        None => stratified_subset(problem.samples.len(), config.tuning.refine_pixels),
-    };
-    let mut objective = crate::transport::TransportObjective::new(
-        &problem.photo.over(subset.as_deref()),
-        sky_of(problem.sky_per_cloud_pixel, subset.as_deref()),
-        problem.sun_color,
-        problem.air_distance,
-        config.air_search().max,
+    let subset = stratified_pixels(
+        candidates,
+        problem.samples.len(),
+        config.tuning.refine_pixels,
     );
-    objective.fit_sky_level = problem.facts.fit_sky_level;
-    objective.air_scan_pixels = config.tuning.refine_air_scan_pixels;
-    objective.air_narrowing = config.tuning.refine_air_narrowing;
+    let objective = transport_objective(problem, subset.as_deref());
     let evaluator = match &subset {
         Some(s) => PixelEvaluator::with_subset(problem.samples, s, config.tuning.evaluator),
         None => PixelEvaluator::new(problem.samples, config.tuning.evaluator),
@@ -302,20 +309,8 @@ fn nelder_mead(
     for restart in 0..4 {
         // Initial simplex: a few grid steps along each axis (fixed ranges stay put).
         let step = grid_step * [6.0, 12.0, 6.0, 24.0][restart];
-        let x0 = best_point.0;
-        let mut simplex: Vec<([f64; 3], f64)> = Vec::with_capacity(4);
-        simplex.push(best_point);
-        for axis in 0..3 {
-            let mut x = x0;
-            if ranges[axis].width() > 0.0 {
-                x[axis] = if x[axis] + step <= 1.0 {
-                    x[axis] + step
-                } else {
-                    x[axis] - step
-                };
-            }
-            simplex.push((x, f(&x).0));
-        }
+        let movable = ranges.map(|r| r.width() > 0.0);
+        let mut simplex = crate::simplex::axis_simplex(best_point, step, movable, &mut |x| f(x).0);
         crate::simplex::minimise(
             &mut simplex,
             &mut |x| f(x).0,
