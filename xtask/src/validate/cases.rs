@@ -34,8 +34,9 @@ impl Set {
 /// The seeds of the tuning set.
 pub const TUNING_SEEDS: [u64; 8] = [1, 2, 3, 4, 5, 6, 7, 8];
 
-/// The seeds of the held-out set.
-pub const HELD_OUT_SEEDS: [u64; 8] = [101, 102, 103, 104, 105, 106, 107, 108];
+/// The seeds of the held-out set (docs/PERFORMANCE.md, "Validation", says which defaults each
+/// part of it predates).
+pub const HELD_OUT_SEEDS: [u64; 12] = [101, 102, 103, 104, 105, 106, 107, 108, 109, 110, 111, 112];
 
 /// The seeds `--quick` runs: one of each volume kind that needs no data from outside the
 /// repository, and one Disney cloud where it is present.

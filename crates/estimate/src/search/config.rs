@@ -168,7 +168,7 @@ impl Default for Tuning {
             },
             ga_pixels: 4_000,
             ga_metric: Metric::EarthMover,
-            refine_starts: 2,
+            refine_starts: 4,
             refine: true,
             ga_sample_merge: 4,
             ga_term_panels: true,
