@@ -192,22 +192,29 @@ impl<'a> PixelEvaluator<'a> {
 }
 
 /// How many sub-pixel rays a side a pixel needs: as many as the voxels one pixel spans at the
-/// cloud, doubled (two rays a voxel resolve the trilinear density's detail), from
-/// [`MIN_SUPERSAMPLING`] (the cloud's silhouette crosses pixels however coarse its detail) to
-/// [`MAX_SUPERSAMPLING`].
-pub fn supersampling(camera: &Camera, grid: &DensityGrid, fov_y_deg: f64) -> usize {
+/// cloud, doubled (two rays a voxel resolve the trilinear density's detail), up to
+/// [`MAX_SUPERSAMPLING`]; at least [`MIN_SUPERSAMPLING`] when `pixel_by_pixel` (the photo's
+/// pixels are compared with the render's one by one, and the cloud's silhouette crosses pixels
+/// however coarse its detail), at least 1 when only the distributions are compared.
+pub fn supersampling(
+    camera: &Camera,
+    grid: &DensityGrid,
+    fov_y_deg: f64,
+    pixel_by_pixel: bool,
+) -> usize {
     let Some(bounds) = grid.nonempty_bounds() else {
         return 1;
     };
     let distance = (0.5 * (bounds.min + bounds.max) - camera.position()).length();
     let pixel = distance * 2.0 * (0.5 * fov_y_deg.to_radians()).tan() / camera.height() as f64;
     let voxels_per_pixel = pixel / grid.voxel_size().min_element().max(1e-300);
-    ((2.0 * voxels_per_pixel).ceil() as usize).clamp(MIN_SUPERSAMPLING, MAX_SUPERSAMPLING)
+    let least = if pixel_by_pixel { MIN_SUPERSAMPLING } else { 1 };
+    ((2.0 * voxels_per_pixel).ceil() as usize).clamp(least, MAX_SUPERSAMPLING)
 }
 
-/// The fewest sub-pixel rays a side [`supersampling`] asks for: where the silhouette crosses a
-/// pixel, 2 x 2 rays miss its covered share by up to a quarter, which the fit reads as
-/// regressor noise (docs/PERFORMANCE.md, "Sub-pixel rays").
+/// The fewest sub-pixel rays a side [`supersampling`] asks for when pixels are compared one by
+/// one: where the silhouette crosses a pixel, 2 x 2 rays misjudge its covered share, which the
+/// fit reads as regressor noise (docs/PERFORMANCE.md, "Sub-pixel rays").
 pub const MIN_SUPERSAMPLING: usize = 3;
 
 /// The most sub-pixel rays a side [`supersampling`] asks for.

@@ -281,7 +281,12 @@ impl<'a> EstimateSetup<'a> {
             facts.photo_cloud_pixels = Some(compared);
         }
         let k = config.tuning.sub_pixels.unwrap_or_else(|| {
-            crate::supersampling(&stage.camera, stage.grid, inputs.scene.camera.fov_y_deg)
+            crate::supersampling(
+                &stage.camera,
+                stage.grid,
+                inputs.scene.camera.fov_y_deg,
+                choice.pixels || choice.same_pixels,
+            )
         });
         facts.sub_pixels = k;
         let fine = if k > 1 {
@@ -500,6 +505,7 @@ impl Traced {
                             })
                             .collect()
                     };
+                    let pixels = at_most_compared(pixels);
                     let compared = sub_pixel_samples(
                         fine_stage,
                         k,
@@ -533,6 +539,19 @@ impl Traced {
             sky_per_cloud,
             photo_target,
         })
+    }
+}
+
+/// The most pixels a histogram search traces sub-pixel rays for: a regular subset of that many
+/// fixes each channel's 256-bin histogram to well under a code, while a frame-filling cloud at
+/// the working size holds ten times as many (docs/PERFORMANCE.md, "Sub-pixel rays").
+pub(crate) const MAX_COMPARED_PIXELS: usize = 40_000;
+
+/// `pixels`, or an evenly spread [`MAX_COMPARED_PIXELS`] of them.
+fn at_most_compared(pixels: Vec<u32>) -> Vec<u32> {
+    match crate::search::stratified_subset(pixels.len(), MAX_COMPARED_PIXELS) {
+        Some(picked) => picked.iter().map(|&i| pixels[i as usize]).collect(),
+        None => pixels,
     }
 }
 

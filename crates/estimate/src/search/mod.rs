@@ -259,7 +259,7 @@ fn stratified_pixels(candidates: Option<&[u32]>, n: usize, max: usize) -> Option
 
 /// A stratified subset of at most `max` of `n` cloud pixels: every k-th, so that the subset
 /// covers the image evenly (`None` when all are kept).
-fn stratified_subset(n: usize, max: usize) -> Option<Vec<u32>> {
+pub(crate) fn stratified_subset(n: usize, max: usize) -> Option<Vec<u32>> {
     if max == 0 || n <= max {
         return None;
     }
