@@ -55,7 +55,9 @@ pub use pipeline::{
     DEFAULT_MAX_SIZE, EstimateJob, EstimateReport, Pinned, RenderJob, Timings, pinned_parameters,
     run_estimate, run_render,
 };
-pub use pixel_rays::{MAX_SUPERSAMPLING, PixelSamples, sub_pixels, supersampling};
+pub use pixel_rays::{
+    MAX_SUPERSAMPLING, MIN_SUPERSAMPLING, PixelSamples, sub_pixels, supersampling,
+};
 pub use prepare::{PrecomputeConfig, Stage, volume_info};
 pub use search::{
     Compared, Comparison, HistoryEntry, PIXEL_MATCH_OVERLAP, Phase, PhotoFacts, PhotoTarget,
