@@ -9,6 +9,10 @@
 //!   noisy JPEG photos (mode `jpeg`), 2 % and 2 degrees of sun direction for the cases whose
 //!   scene hides the sun (mode `nosun`). `--only MODE` runs the cases of one mode; `--compare auto|pixels|
 //!   histograms` sets how each estimate compares the render with the photo (default auto).
+//! - `mask-score --data DIR [--part tune|holdout|all] [--max-size N] [--only SET] [--dump DIR]`:
+//!   score the automatic cloud mask against hand-made ground truth (see `mask_score.rs`).
+
+mod mask_score;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -77,6 +81,7 @@ fn main() -> anyhow::Result<()> {
             };
             validate(flag("--quick"), value("--only").as_deref(), comparison)
         }
+        Some("mask-score") => mask_score::run(&args[1..]),
         Some("bench") => bench(flag("--quick"), value("--only").as_deref()),
         Some("bench-one") => bench_one(
             args.get(1).map(String::as_str).unwrap_or_default(),
@@ -106,6 +111,9 @@ fn main() -> anyhow::Result<()> {
                 "       cargo xtask validate [--quick] [--only mask|masksky|auto|jpeg|nosun] [--compare auto|pixels|histograms]"
             );
             eprintln!("       cargo xtask bench [--quick] [--only TEXT]");
+            eprintln!(
+                "       cargo xtask mask-score --data DIR [--part tune|holdout|all] [--max-size N] [--only SET] [--dump DIR]"
+            );
             bail!("unknown task")
         }
     }
