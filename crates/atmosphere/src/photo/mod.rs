@@ -17,19 +17,26 @@
 //! sky and classifying as cloud every pixel whose colour departs from the model by more than the
 //! sky's own noise allows. All colours are code values; chroma is `max - min` of a pixel's codes.
 //!
-//! 1. Ground (if [`MaskConfig::find_ground`]), in cells of [`MaskConfig::model_cell`] pixels. A
-//!    cell is ground-like when it has a vegetation colour (green above blue, red not far above
-//!    green, not bright), is dark (below 4 % of the 95th-percentile cell luminance) without a
-//!    deep-blue zenith's saturation, or is rough (its pixels 6 codes from their neighbours' mean
-//!    on average) and not bright; a cell counts when half of the 7 x 3 cells around it do. In
-//!    each column the horizon is the top of the highest band of such cells with ground below it
-//!    (a ground-like foot, or a quarter of the rest), or else the highest cell below which 60 %
-//!    of the column is ground-like. A running median over 7 columns and a closing that fills
-//!    deep notches narrower than a sixth of the width (a boat, the sun's reflection) smooth the
-//!    horizon. Everything below it, and every vegetation-coloured pixel, is
-//!    [`PixelClass::Other`]: water and boats below a ridge count as ground.
-//! 2. First guess from colour: clear sky, blue or sunset orange, has more chroma than cloud, so
-//!    the usable pixels above Otsu's threshold of the chroma are taken as sky.
+//! 1. Other (if [`MaskConfig::find_ground`]), in cells of [`MaskConfig::model_cell`] pixels.
+//!    The dark region reaching the frame's border (a fisheye's surround, a silhouette) is
+//!    other. A cell is ground-like when it has a vegetation colour (green above blue, red not
+//!    far above green, not bright), is dark (below 4 % of the 95th-percentile cell luminance)
+//!    without a deep-blue zenith's saturation, or is rough (its pixels 6 codes from their
+//!    neighbours' mean on average) and not bright; a cell counts when half of the 7 x 3 cells
+//!    around it do. In each column the horizon is the top of the highest band of such cells with
+//!    ground below it (a ground-like foot, or a quarter of the rest), or else the highest cell
+//!    below which 60 % of the column is ground-like. A running median over 7 columns and a
+//!    closing that fills deep notches narrower than a sixth of the width (a boat, the sun's
+//!    reflection) smooth the horizon, and it is placed to the pixel within two cells by the best
+//!    split of each column into sky-like and ground-like colours. Everything below it, every
+//!    vegetation-coloured pixel, and the sun (a compact clipped blob whose surround fades) with
+//!    its glare are [`PixelClass::Other`]: water and boats below a ridge count as ground.
+//! 2. First guess from colour: clear sky is coloured (blue, or orange at sunset) and cloud is
+//!    nearly neutral. The sky's hue is the mean chroma direction of the most colourful fifth of
+//!    the usable pixels, and a pixel's sky saturation `((c - m) . hue) / (m + 64)` (`m` the mean
+//!    code, the offset so that dark colours count as less saturated). The pixels above Otsu's
+//!    threshold of that saturation (when the split explains 60 % of its variance; else 0.16)
+//!    are taken as sky.
 //! 3. Sky model: per cell the mean colour of its sky pixels, where at least 75 % of the cell is
 //!    sky and no cell around it holds cloud (faint edges not yet found must not leak into the
 //!    model); the other cells are filled harmonically twice, with the trend of [`fill_sky`] and
@@ -42,19 +49,29 @@
 //!    the current sky (separately for `r` and its 3 x 3 mean), `sigma_model` the model's
 //!    cross-validated error less the cell means' own noise, at most 3 codes, `k` is
 //!    [`MaskConfig::noise_sigmas`] and the floor [`MaskConfig::min_threshold`] (so that
-//!    noise-free synthetic photos work). A departing pixel is cloud when its chroma is at most the
-//!    model's plus [`MaskConfig::chroma_margin`] and it has no vegetation colour (clouds lie
-//!    between white, grey or black and the sky's colour); else it is other (a kite, a bird).
+//!    noise-free synthetic photos work). Within 2.5 `sigma` a pixel is sky; between the two it
+//!    is sky while its 3 x 3 mean keeps the sky's colour (sky saturation above the threshold, or
+//!    no more than 15 % of the model's lost, or 4 robust standard deviations of the sky's own
+//!    saturation). A departing pixel is cloud when its chroma is at most the model's plus
+//!    [`MaskConfig::chroma_margin`] and it has no vegetation colour (clouds lie between white,
+//!    grey or black and the sky's colour); else it is other (a kite, a bird).
 //! 5. Clean-up: cloud specks smaller than [`MaskConfig::min_cloud_pixels`] become sky; sky holes
 //!    enclosed by cloud and smaller than [`MaskConfig::max_hole_pixels`] become cloud.
 //! 6. Steps 3 to 5 repeat until fewer than 0.1 % of the usable pixels change class, at most
-//!    [`MaskConfig::max_iterations`] times. A photo over 400 000 pixels goes through them
+//!    [`MaskConfig::max_iterations`] times. The next model is built from the sky-coloured sky,
+//!    and from the paler sky the model explains where it lies below sky-coloured sky (a clear
+//!    sky grows paler toward the horizon). A photo over 400 000 pixels goes through the rounds
 //!    reduced by a power of two (box means), then through one round at full size (with the
 //!    reduced rounds' model error).
-//! 7. Overcast (if [`MaskConfig::allow_overcast`]): when the least colourful quarter of the
-//!    cloud has at least 0.65 times the chroma of the median sky pixel, what passes for sky is
-//!    only the darker part of a cloud deck, and every sky pixel becomes cloud.
-//! 8. The cloud grows by [`MaskConfig::grow`] pixels into the sky, to take in edges too faint to
+//! 7. A cloud component that has kept the colour of the sky around it (even its least
+//!    sky-coloured tenth keeps 85 % of the bordering sky's median saturation) is sky: it only
+//!    departs from a model extrapolated too far, such as below a horizon's kink.
+//! 8. Overcast (if [`MaskConfig::allow_overcast`]): when what passes for sky is grey (median
+//!    sky saturation below 0.06), or the cloud holds at least a quarter of the sky and cloud and
+//!    its least colourful quarter has at least 0.75 times the chroma of the median sky pixel (a
+//!    colour cast over a storm's deck), what passes for sky is only the darker part of a cloud
+//!    deck, and every sky pixel becomes cloud.
+//! 9. The cloud grows by [`MaskConfig::grow`] pixels into the sky, to take in edges too faint to
 //!    pass the test.
 //!
 //! A photo without cloud is the error [`PhotoError::NoCloud`]. An overcast photo has no sky:
@@ -74,8 +91,10 @@
 //! multigrid, then conjugate gradients preconditioned by a multigrid V-cycle) converges in a
 //! handful of iterations whatever the region's size.
 
+mod colour;
 mod fill;
 mod fit;
+mod ground;
 mod morph;
 mod segment;
 mod srgb;

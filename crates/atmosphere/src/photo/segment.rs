@@ -2,18 +2,24 @@
 
 use rayon::prelude::*;
 
+use super::colour::{SkyColour, sky_colour};
 use super::fill::harmonic_fill;
-use super::morph::{dilate, small_components, small_holes};
-use super::srgb::decode_table;
+use super::fit::median;
+use super::ground::{find_other, looks_like_vegetation};
+use super::morph::{Connectivity, components, dilate, small_components, small_holes};
 use super::{MaskConfig, PixelClass};
 
 /// A photo bigger than this goes through the rounds reduced by a power of two ...
 const MAX_ROUND_PIXELS: usize = 400_000;
 /// ... and then through this many rounds at full size.
 const FULL_SIZE_ROUNDS: usize = 1;
-/// A photo is overcast when the chroma of its cloud's least colourful quarter is at least this
-/// fraction of its sky's median chroma.
-const OVERCAST_CHROMA_RATIO: f32 = 0.65;
+/// A photo is overcast when the median sky saturation of what passes for sky is below this ...
+const MIN_SKY_SATURATION: f32 = 0.06;
+/// ... or when the least colourful quarter of the cloud has at least this fraction of the
+/// chroma of the median sky pixel ...
+const OVERCAST_CHROMA_RATIO: f32 = 0.75;
+/// ... and the cloud is at least this fraction of the sky and cloud.
+const OVERCAST_MIN_CLOUD_SHARE: f32 = 0.25;
 /// The rounds stop when fewer than this fraction of the usable pixels change class.
 const SETTLED_FRACTION: f64 = 1e-3;
 /// Cross-validation of the sky model: side, in cells, of the blocks left out ...
@@ -22,27 +28,27 @@ const HOLDOUT_BLOCK: usize = 4;
 const MIN_HOLDOUT_CELLS: usize = 32;
 /// The most the sky model's own (cross-validated) error may add to the noise, in code values.
 const MAX_MODEL_SIGMA: f32 = 3.0;
+/// A pixel within this many of the sky's noise sigmas of the model is sky whatever its colour.
+const TIGHT_SIGMAS: f32 = 2.5;
+/// A pixel near the model but not within the sky's noise of it, and paler than sky-coloured, is
+/// sky the model explains ([`Trust::BelowTrusted`]) when it has lost no more of the model's sky
+/// saturation than this many robust standard deviations of the sky's own saturation about the
+/// model (see [`saturation_noise`]) ...
+const TRUSTED_LOSS_SIGMAS: f32 = 1.0;
+/// ... and untrusted sky when it has lost no more than this fraction of the model's saturation
+/// ...
+const SATURATION_LOSS: f32 = 0.15;
+/// ... or this many of those standard deviations, whichever is more; beyond that it is cloud
+/// when its colour looks like cloud.
+const LOSS_NOISE_SIGMAS: f32 = 4.0;
+/// The saturation noise is measured on every this many pixels along both axes.
+const NOISE_SAMPLE_STEP: usize = 3;
 /// Fraction of a model cell's pixels that must be sky for the cell to count as known sky.
 const KNOWN_CELL_FRACTION: f32 = 0.75;
 /// Bins a code value is split into by the residual histograms (for their medians).
 const BINS_PER_CODE: f32 = 32.0;
 /// Largest absolute residual, in code values, the histograms resolve.
 const HISTOGRAM_RANGE: f32 = 64.0;
-/// Ground detection: a column's part below a horizon that starts no band must be this much
-/// ground-like ...
-const GROUND_FRACTION: f32 = 0.6;
-/// ... and below a band this much, unless the bottom of the column is ground-like.
-const BAND_GROUND_FRACTION: f32 = 0.25;
-/// Ground detection: a cell darker than this fraction of the bright reference is ground-like.
-const DARK_FRACTION: f32 = 0.04;
-/// Ground detection: a cell whose pixels differ from their neighbours' mean by more than this
-/// many code values on average is rough (gravel, grass, foliage, ripples) ...
-const ROUGH_TEXTURE: f32 = 6.0;
-/// ... and ground-like unless it is brighter than this fraction of the reference (a cloud).
-const ROUGH_MAX_LUMINANCE: f32 = 0.4;
-/// Ground detection: half the width, in cells, of the running median that smooths the horizon.
-const HORIZON_MEDIAN_HALF_WIDTH: usize = 3;
-
 /// Row-major code values as f32, with the image size and the model cell size.
 struct Photo<'a> {
     codes: &'a [[u8; 3]],
@@ -92,6 +98,21 @@ impl<'a> Photo<'a> {
             .collect()
     }
 
+    /// The mean code of the pixels in the 3 x 3 window around `(x, y)` (clipped at the border).
+    fn mean_3x3(&self, x: usize, y: usize) -> [f32; 3] {
+        let (mut sum, mut n) = ([0.0_f32; 3], 0.0_f32);
+        for ny in y.saturating_sub(1)..(y + 2).min(self.height) {
+            for nx in x.saturating_sub(1)..(x + 2).min(self.width) {
+                let c = self.codes[ny * self.width + nx];
+                for k in 0..3 {
+                    sum[k] += f32::from(c[k]);
+                }
+                n += 1.0;
+            }
+        }
+        sum.map(|v| v / n)
+    }
+
     /// The sky model (a coarse image, one colour in code values per cell) at every pixel of a
     /// row whose vertical tap is `tap_y`, bilinear between cell centres, written to `out`.
     fn model_row(
@@ -115,14 +136,6 @@ impl<'a> Photo<'a> {
     }
 }
 
-/// Saturation `(max - min) / max` of a colour (0 for black).
-#[inline]
-fn saturation(c: [f32; 3]) -> f32 {
-    let max = c[0].max(c[1]).max(c[2]);
-    let min = c[0].min(c[1]).min(c[2]);
-    if max > 0.0 { (max - min) / max } else { 0.0 }
-}
-
 /// Chroma `max - min` of a colour, in code values. Unlike saturation it is small for dark
 /// colours, so a dark blue-grey cloud base does not look like clear sky.
 #[inline]
@@ -133,46 +146,6 @@ fn chroma(c: [f32; 3]) -> f32 {
 #[inline]
 fn as_f32(code: [u8; 3]) -> [f32; 3] {
     code.map(f32::from)
-}
-
-/// Vegetation (or soil) colour: green above blue, green not far below red, and not bright.
-/// Skies and clouds have blue at least as high as green unless they are lit red-orange by a low
-/// sun, and then red is well above green.
-#[inline]
-fn looks_like_vegetation(c: [f32; 3]) -> bool {
-    c[1] > c[2] + 12.0 && c[1] + 10.0 >= c[0] && c[0].max(c[1]).max(c[2]) <= 190.0
-}
-
-/// Otsu's threshold of values in `[0, 1]` from their 256-bin histogram: the bin boundary that
-/// maximises the between-class variance. None when all values fall in one bin.
-fn otsu_threshold(histogram: &[u64; 256]) -> Option<f32> {
-    let total: u64 = histogram.iter().sum();
-    let occupied = histogram.iter().filter(|&&n| n > 0).count();
-    if total == 0 || occupied < 2 {
-        return None;
-    }
-    let sum_all: f64 = histogram
-        .iter()
-        .enumerate()
-        .map(|(i, &n)| i as f64 * n as f64)
-        .sum();
-    let (mut below, mut sum_below) = (0.0_f64, 0.0_f64);
-    let mut best = (0.0_f64, 0_usize);
-    for (i, &n) in histogram.iter().enumerate().take(255) {
-        below += n as f64;
-        sum_below += i as f64 * n as f64;
-        let above = total as f64 - below;
-        if below == 0.0 || above == 0.0 {
-            continue;
-        }
-        let mean_below = sum_below / below;
-        let mean_above = (sum_all - sum_below) / above;
-        let between = below * above * (mean_below - mean_above).powi(2);
-        if between > best.0 {
-            best = (between, i);
-        }
-    }
-    Some((best.1 as f32 + 1.0) / 256.0)
 }
 
 /// Median of the values a histogram of `BINS_PER_CODE` bins per code value counts.
@@ -192,188 +165,14 @@ fn histogram_median(histogram: &[u64]) -> f32 {
     HISTOGRAM_RANGE
 }
 
-/// The pixels that are neither sky nor cloud: ground below a per-column horizon, and vegetation
-/// colours anywhere. See the method notes in [`super::cloud_mask`].
-fn find_other(photo: &Photo) -> Vec<bool> {
-    let (width, height) = (photo.width, photo.height);
-    let table = decode_table();
-    let luminance = |c: [u8; 3]| {
-        0.2126 * table[usize::from(c[0])]
-            + 0.7152 * table[usize::from(c[1])]
-            + 0.0722 * table[usize::from(c[2])]
-    };
-    // Fine texture of a pixel: the green code's distance from the mean of its 4 neighbours.
-    let texture = |x: usize, y: usize| -> f32 {
-        let g = |x: usize, y: usize| f32::from(photo.codes[y * width + x][1]);
-        let (l, r) = (x.saturating_sub(1), (x + 1).min(width - 1));
-        let (u, d) = (y.saturating_sub(1), (y + 1).min(height - 1));
-        (g(x, y) - 0.25 * (g(l, y) + g(r, y) + g(x, u) + g(x, d))).abs()
-    };
-    // Cell means of the codes, of the linear luminance and of the texture.
-    let (cells_x, cells_y) = (photo.cells_x, photo.cells_y);
-    let n_cells = cells_x * cells_y;
-    let mut cell_colour = vec![[0.0_f32; 3]; n_cells];
-    let mut cell_luminance = vec![0.0_f32; n_cells];
-    let mut cell_texture = vec![0.0_f32; n_cells];
-    for cy in 0..cells_y {
-        for cx in 0..cells_x {
-            let (xs, ys) = photo.cell_ranges(cx, cy);
-            let (mut sum, mut sum_y, mut sum_t, mut n) = ([0.0_f32; 3], 0.0_f32, 0.0_f32, 0.0_f32);
-            for y in ys {
-                for x in xs.clone() {
-                    let c = photo.codes[y * width + x];
-                    for k in 0..3 {
-                        sum[k] += f32::from(c[k]);
-                    }
-                    sum_y += luminance(c);
-                    sum_t += texture(x, y);
-                    n += 1.0;
-                }
-            }
-            let i = cy * cells_x + cx;
-            cell_colour[i] = sum.map(|s| s / n);
-            cell_luminance[i] = sum_y / n;
-            cell_texture[i] = sum_t / n;
-        }
-    }
-    // Texture over 3 x 3 cells: single cells are too few pixels to judge.
-    let smooth_texture: Vec<f32> = (0..n_cells)
-        .map(|i| {
-            let (cx, cy) = (i % cells_x, i / cells_x);
-            let (mut sum, mut n) = (0.0, 0.0);
-            for ny in cy.saturating_sub(1)..(cy + 2).min(cells_y) {
-                for nx in cx.saturating_sub(1)..(cx + 2).min(cells_x) {
-                    sum += cell_texture[ny * cells_x + nx];
-                    n += 1.0;
-                }
-            }
-            sum / n
-        })
-        .collect();
-    // The reference brightness: the 95th percentile of the cells' luminance.
-    let mut sorted = cell_luminance.clone();
-    let index = ((sorted.len() as f32 * 0.95) as usize).min(sorted.len() - 1);
-    let (_, reference, _) = sorted.select_nth_unstable_by(index, f32::total_cmp);
-    let reference = *reference;
-    let ground_cell: Vec<bool> = (0..n_cells)
-        .map(|i| {
-            let (c, l) = (cell_colour[i], cell_luminance[i]);
-            let vegetation = looks_like_vegetation(c);
-            let dark = l < DARK_FRACTION * reference && saturation(c) < 0.45;
-            let rough = smooth_texture[i] > ROUGH_TEXTURE && l < ROUGH_MAX_LUMINANCE * reference;
-            vegetation || dark || rough
-        })
-        .collect();
-    // Ground is ground-like on the whole: a cell counts when half the cells of the 7 x 3 window
-    // around it do (wide, since ground lies in horizontal bands).
-    let ground_like: Vec<bool> = (0..n_cells)
-        .map(|i| {
-            let (cx, cy) = (i % cells_x, i / cells_x);
-            let (mut count, mut n) = (0, 0);
-            for ny in cy.saturating_sub(1)..(cy + 2).min(cells_y) {
-                for nx in cx.saturating_sub(3)..(cx + 4).min(cells_x) {
-                    count += usize::from(ground_cell[ny * cells_x + nx]);
-                    n += 1;
-                }
-            }
-            2 * count >= n
-        })
-        .collect();
-    // Per column, the horizon: the top of the highest band of ground-like cells (a ridge, a tree
-    // line) when the bottom of the column is ground too or 25 % of the column below is, so that
-    // water, boats and roads between the two count as ground; failing that, the highest ground-like cell below which most of the
-    // column is ground-like (a strip of ground at the bottom).
-    let run_length = (cells_y / 100).max(2);
-    let bottom_rows = (cells_y / 10).max(1);
-    let mut horizon = vec![cells_y; cells_x];
-    for (cx, h) in horizon.iter_mut().enumerate() {
-        let ground = |cy: usize| ground_like[cy * cells_x + cx];
-        // Ground-like cells from row cy down, and the length of the ground-like run at cy.
-        let mut ground_below = vec![0_usize; cells_y + 1];
-        let mut run = vec![0_usize; cells_y + 1];
-        for cy in (0..cells_y).rev() {
-            ground_below[cy] = ground_below[cy + 1] + usize::from(ground(cy));
-            run[cy] = if ground(cy) { run[cy + 1] + 1 } else { 0 };
-        }
-        let fraction = |cy: usize| ground_below[cy] as f32 / (cells_y - cy) as f32;
-        let bottom_is_ground = 2 * ground_below[cells_y - bottom_rows] >= bottom_rows;
-        let band = (0..cells_y).find(|&cy| {
-            run[cy] >= run_length && (bottom_is_ground || fraction(cy) >= BAND_GROUND_FRACTION)
-        });
-        let strip = (0..cells_y).find(|&cy| ground(cy) && fraction(cy) >= GROUND_FRACTION);
-        *h = band.into_iter().chain(strip).min().unwrap_or(cells_y);
-    }
-    // A running median across columns removes isolated spikes ...
-    let median: Vec<usize> = (0..cells_x)
-        .map(|cx| {
-            let lo = cx.saturating_sub(HORIZON_MEDIAN_HALF_WIDTH);
-            let hi = (cx + HORIZON_MEDIAN_HALF_WIDTH + 1).min(cells_x);
-            let mut window: Vec<usize> = horizon[lo..hi].to_vec();
-            window.sort_unstable();
-            window[window.len() / 2]
-        })
-        .collect();
-    // ... and a closing along the rows fills deep notches in the ground narrower than a sixth of
-    // the width (columns whose foot is no ground: a boat, a jetty, the sun's reflection): a cell
-    // becomes ground when there is ground at its height within that span on both sides, or on
-    // the one side there is when the image ends on the other.
-    let span = (cells_x / 6).max(1);
-    let min_notch_depth = (cells_y / 20).max(1);
-    let smoothed: Vec<usize> = (0..cells_x)
-        .map(|cx| {
-            let left = (cx >= span)
-                .then(|| median[cx - span..=cx].iter().copied().min())
-                .flatten();
-            let right = (cx + span < cells_x)
-                .then(|| median[cx..=cx + span].iter().copied().min())
-                .flatten();
-            let left =
-                left.unwrap_or_else(|| median[..=cx].iter().copied().min().unwrap_or(cells_y));
-            let right =
-                right.unwrap_or_else(|| median[cx..].iter().copied().min().unwrap_or(cells_y));
-            let closed = match (cx >= span, cx + span < cells_x) {
-                (true, true) | (false, false) => left.max(right),
-                (false, true) => right,
-                (true, false) => left,
-            };
-            // Only deep notches are filled: shallow ones are the gaps between tree tops.
-            if median[cx].saturating_sub(closed) >= min_notch_depth {
-                closed
-            } else {
-                median[cx]
-            }
-        })
-        .collect();
-    let mut other = vec![false; width * height];
-    other
-        .par_chunks_mut(width)
-        .enumerate()
-        .for_each(|(y, row)| {
-            for (x, o) in row.iter_mut().enumerate() {
-                let below_horizon = y >= smoothed[x / photo.cell] * photo.cell;
-                *o = below_horizon || looks_like_vegetation(as_f32(photo.codes[y * width + x]));
-            }
-        });
-    other
-}
-
-/// The first sky guess: the usable pixels of more chroma than Otsu's threshold of the chroma.
-fn chromatic_pixels(photo: &Photo, usable: &[bool]) -> Vec<bool> {
-    let mut histogram = [0_u64; 256];
-    for (code, &ok) in photo.codes.iter().zip(usable) {
-        if ok {
-            histogram[chroma(as_f32(*code)) as usize] += 1;
-        }
-    }
-    match otsu_threshold(&histogram) {
-        Some(threshold) => photo
-            .codes
-            .iter()
-            .zip(usable)
-            .map(|(code, &ok)| ok && chroma(as_f32(*code)) >= 256.0 * threshold)
-            .collect(),
-        None => usable.to_vec(),
-    }
+/// The first sky guess: the usable pixels whose sky saturation reaches the photo's threshold.
+fn sky_coloured(photo: &Photo, usable: &[bool], colour: &SkyColour) -> Vec<bool> {
+    photo
+        .codes
+        .iter()
+        .zip(usable)
+        .map(|(code, &ok)| ok && colour.saturation(as_f32(*code)) >= colour.threshold)
+        .collect()
 }
 
 /// Per model cell: the mean colour of the pixels `select` picks, and their fraction of the cell.
@@ -514,10 +313,61 @@ fn departures(
     usable: &[bool],
     sky: &[bool],
     config: &MaskConfig,
-) -> Vec<bool> {
+) -> Vec<Departure> {
     let (model_sigma, model) = (model.sigma, &model.colours[..]);
     let (width, height) = (photo.width, photo.height);
-    // Residuals, code minus model, of the usable pixels (zero elsewhere).
+    let residuals = residuals(photo, model, usable);
+    let sigma = robust_sigmas(photo, &residuals, sky);
+    let Residuals { residual, smoothed } = residuals;
+    // The model's own error adds to the noise. The cross-validation compared cell means, whose
+    // noise (the pixels' over the square root of the cell's pixel count) the residuals above
+    // already hold: only the rest is the model's. It counts up to a cap: a sky the model
+    // predicts worse than that (a sunset's glow) must not widen the test so far that the clouds
+    // in it pass for sky.
+    let cell_noise = |k: usize| sigma[k] / photo.cell as f32;
+    let model_only: [f32; 3] = [0, 1, 2].map(|k| {
+        (model_sigma[k].powi(2) - cell_noise(k).powi(2))
+            .max(0.0)
+            .sqrt()
+            .min(MAX_MODEL_SIGMA)
+    });
+    let limit = |noise: f32, k: usize| {
+        (config.noise_sigmas * noise.hypot(model_only[k])).max(config.min_threshold)
+    };
+    let pixel_limit: [f32; 3] = [0, 1, 2].map(|k| limit(sigma[k], k));
+    let smoothed_limit: [f32; 3] = [0, 1, 2].map(|k| limit(sigma[3 + k], k));
+    let tight = |noise: f32| (TIGHT_SIGMAS * noise).max(config.min_threshold);
+    let pixel_tight: [f32; 3] = [0, 1, 2].map(|k| tight(sigma[k]));
+    let smoothed_tight: [f32; 3] = [0, 1, 2].map(|k| tight(sigma[3 + k]));
+    let mut departing = vec![Departure::Explained; width * height];
+    departing
+        .par_chunks_mut(width)
+        .enumerate()
+        .for_each(|(y, row)| {
+            for (x, d) in row.iter_mut().enumerate() {
+                let p = y * width + x;
+                if usable[p] {
+                    let (r, s) = (residual[p], smoothed[p]);
+                    let beyond = |pl: &[f32; 3], sl: &[f32; 3]| {
+                        (0..3).any(|k| r[k].abs() > pl[k] || s[k].abs() > sl[k])
+                    };
+                    *d = if beyond(&pixel_limit, &smoothed_limit) {
+                        Departure::Departs
+                    } else if beyond(&pixel_tight, &smoothed_tight) {
+                        Departure::Loose
+                    } else {
+                        Departure::Explained
+                    };
+                }
+            }
+        });
+    departing
+}
+
+/// The residuals, code minus model, of the usable pixels (zero elsewhere), and their 3 x 3
+/// means over the usable pixels.
+fn residuals(photo: &Photo, model: &[[f32; 3]], usable: &[bool]) -> Residuals {
+    let (width, height) = (photo.width, photo.height);
     let (taps_x, taps_y) = (
         photo.taps(width, photo.cells_x),
         photo.taps(height, photo.cells_y),
@@ -561,7 +411,20 @@ fn departures(
                 *out = [sum[0] * inv, sum[1] * inv, sum[2] * inv];
             }
         });
-    // Robust sigmas of both residuals over the sky: 1.4826 x the median absolute residual.
+    Residuals { residual, smoothed }
+}
+
+/// Per pixel: the residual from the sky model and its 3 x 3 mean, code values per channel.
+struct Residuals {
+    residual: Vec<[f32; 3]>,
+    smoothed: Vec<[f32; 3]>,
+}
+
+/// Robust standard deviations over the sky pixels, 1.4826 times the median absolute value: of
+/// the residual (channels 0 to 2) and of its 3 x 3 mean (3 to 5).
+fn robust_sigmas(photo: &Photo, residuals: &Residuals, sky: &[bool]) -> [f32; 6] {
+    let (width, height) = (photo.width, photo.height);
+    let (residual, smoothed) = (&residuals.residual, &residuals.smoothed);
     let n_bins = (HISTOGRAM_RANGE * BINS_PER_CODE) as usize + 1;
     let bin = |r: f32| ((r.abs() * BINS_PER_CODE) as usize).min(n_bins - 1);
     let histograms = (0..height)
@@ -587,80 +450,190 @@ fn departures(
                 a
             },
         );
-    let sigma: Vec<f32> = (0..6)
-        .map(|i| 1.4826 * histogram_median(&histograms[i * n_bins..(i + 1) * n_bins]))
-        .collect();
-    // The model's own error adds to the noise. The cross-validation compared cell means, whose
-    // noise (the pixels' over the square root of the cell's pixel count) the residuals above
-    // already hold: only the rest is the model's. It counts up to a cap: a sky the model
-    // predicts worse than that (a sunset's glow) must not widen the test so far that the clouds
-    // in it pass for sky.
-    let cell_noise = |k: usize| sigma[k] / photo.cell as f32;
-    let model_only: [f32; 3] = [0, 1, 2].map(|k| {
-        (model_sigma[k].powi(2) - cell_noise(k).powi(2))
-            .max(0.0)
-            .sqrt()
-            .min(MAX_MODEL_SIGMA)
-    });
-    let limit = |noise: f32, k: usize| {
-        (config.noise_sigmas * noise.hypot(model_only[k])).max(config.min_threshold)
-    };
-    let pixel_limit: [f32; 3] = [0, 1, 2].map(|k| limit(sigma[k], k));
-    let smoothed_limit: [f32; 3] = [0, 1, 2].map(|k| limit(sigma[3 + k], k));
-    let mut departing = vec![false; width * height];
-    departing
-        .par_chunks_mut(width)
-        .enumerate()
-        .for_each(|(y, row)| {
-            for (x, d) in row.iter_mut().enumerate() {
-                let p = y * width + x;
-                if usable[p] {
-                    let (r, s) = (residual[p], smoothed[p]);
-                    *d = (0..3)
-                        .any(|k| r[k].abs() > pixel_limit[k] || s[k].abs() > smoothed_limit[k]);
-                }
-            }
-        });
-    departing
+    std::array::from_fn(|i| 1.4826 * histogram_median(&histograms[i * n_bins..(i + 1) * n_bins]))
 }
 
-/// Splits the departing pixels into cloud (colours between white or black and the sky's: no
-/// more chroma than the sky model plus a margin, and no vegetation colour) and other.
+/// How far a pixel is from the sky model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Departure {
+    /// Within the sky's noise: sky.
+    Explained,
+    /// Beyond the noise alone but within what the model's own error allows: sky when it has
+    /// the sky's colour, cloud when it looks like cloud.
+    Loose,
+    /// Beyond both: not sky.
+    Departs,
+}
+
+/// Classifies the usable pixels by their departure from the sky model and their colour: sky
+/// (explained, or near the model and keeping its saturation), cloud (colours between white or
+/// black and the sky's: no more chroma than the sky model plus a margin, and no vegetation
+/// colour) and other. Returns, per pixel, whether the next model may be built from it.
 fn split_departures(
     photo: &Photo,
     model: &[[f32; 3]],
-    departing: &[bool],
+    departing: &[Departure],
+    sky: &[bool],
+    colour: &SkyColour,
     classes: &mut [PixelClass],
     config: &MaskConfig,
-) {
+) -> Vec<Trust> {
     let width = photo.width;
+    let mut model_sky = vec![Trust::Untrusted; width * photo.height];
     let (taps_x, taps_y) = (
         photo.taps(width, photo.cells_x),
         photo.taps(photo.height, photo.cells_y),
     );
-    classes.par_chunks_mut(width).enumerate().for_each_init(
-        || vec![[0.0_f32; 3]; width],
-        |sky_row, (y, row)| {
-            photo.model_row(model, &taps_x, taps_y[y], sky_row);
-            for (x, class) in row.iter_mut().enumerate() {
-                let p = y * width + x;
-                if *class == PixelClass::Other {
-                    continue;
-                }
-                *class = if !departing[p] {
-                    PixelClass::Sky
-                } else {
-                    let c = as_f32(photo.codes[p]);
-                    let cloud_like = chroma(c) <= chroma(sky_row[x]) + config.chroma_margin;
-                    if cloud_like && !looks_like_vegetation(c) {
-                        PixelClass::Cloud
-                    } else {
-                        PixelClass::Other
+    let noise = saturation_noise(photo, model, sky, colour);
+    classes
+        .par_chunks_mut(width)
+        .zip(model_sky.par_chunks_mut(width))
+        .enumerate()
+        .for_each_init(
+            || vec![[0.0_f32; 3]; width],
+            |sky_row, (y, (row, model_row))| {
+                photo.model_row(model, &taps_x, taps_y[y], sky_row);
+                for (x, (class, in_model)) in row.iter_mut().zip(model_row.iter_mut()).enumerate() {
+                    let p = y * width + x;
+                    *in_model = Trust::Untrusted;
+                    if *class == PixelClass::Other {
+                        continue;
                     }
-                };
-            }
-        },
+                    let c = as_f32(photo.codes[p]);
+                    // Sky, and whether the next model may be built from it: sky-coloured sky
+                    // may; sky the model explains but that does not look like sky (a pale
+                    // horizon) only when it hangs below trusted sky; sky kept only for holding
+                    // most of the model's saturation may not.
+                    let sky_coloured = colour.saturation(c) >= colour.threshold;
+                    let (sky_like, trust) = match departing[p] {
+                        Departure::Explained if sky_coloured => (true, Trust::Trusted),
+                        Departure::Explained => (true, Trust::BelowTrusted),
+                        Departure::Loose => {
+                            let s = colour.saturation(photo.mean_3x3(x, y));
+                            let model_s = colour.saturation(sky_row[x]);
+                            let loss = model_s - s;
+                            if s >= colour.threshold {
+                                (true, Trust::Trusted)
+                            } else if loss <= TRUSTED_LOSS_SIGMAS * noise {
+                                (true, Trust::BelowTrusted)
+                            } else {
+                                (
+                                    loss <= (SATURATION_LOSS * model_s)
+                                        .max(LOSS_NOISE_SIGMAS * noise),
+                                    Trust::Untrusted,
+                                )
+                            }
+                        }
+                        Departure::Departs => (false, Trust::Untrusted),
+                    };
+                    *in_model = if sky_like { trust } else { Trust::Untrusted };
+                    *class = if sky_like {
+                        PixelClass::Sky
+                    } else {
+                        let cloud_like = chroma(c) <= chroma(sky_row[x]) + config.chroma_margin;
+                        if cloud_like && !looks_like_vegetation(c) {
+                            PixelClass::Cloud
+                        } else {
+                            PixelClass::Other
+                        }
+                    };
+                }
+            },
+        );
+    model_sky
+}
+
+/// How far the sky saturation of the sky pixels' 3 x 3 means strays from the model's: one
+/// robust standard deviation (1.4826 times the median absolute difference over a sample of the
+/// sky pixels).
+fn saturation_noise(photo: &Photo, model: &[[f32; 3]], sky: &[bool], colour: &SkyColour) -> f32 {
+    let (width, height) = (photo.width, photo.height);
+    let (taps_x, taps_y) = (
+        photo.taps(width, photo.cells_x),
+        photo.taps(height, photo.cells_y),
     );
+    let mut sky_row = vec![[0.0_f32; 3]; width];
+    let mut differences = Vec::new();
+    for y in (0..height).step_by(NOISE_SAMPLE_STEP) {
+        photo.model_row(model, &taps_x, taps_y[y], &mut sky_row);
+        for x in (0..width).step_by(NOISE_SAMPLE_STEP) {
+            if sky[y * width + x] {
+                let s = colour.saturation(photo.mean_3x3(x, y));
+                differences.push((s - colour.saturation(sky_row[x])).abs());
+            }
+        }
+    }
+    if differences.is_empty() {
+        return 0.0;
+    }
+    1.4826 * median(&mut differences)
+}
+
+/// Whether a sky pixel may enter the next round's sky model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Trust {
+    /// Not sky, or sky kept only for holding most of the model's saturation.
+    Untrusted,
+    /// Sky that looks like sky.
+    Trusted,
+    /// Sky the model explains although it does not look like sky: trusted where it lies below
+    /// trusted sky (a clear sky grows paler toward the horizon, down the frame).
+    BelowTrusted,
+}
+
+/// The sky the next round's model is built from: the trusted sky pixels, and the pixels of
+/// [`Trust::BelowTrusted`] in model cells that are mostly sky the model explains and lie below
+/// trusted sky (judged by cells, so that the noise of single pixels does not matter). Pixels no
+/// longer sky after the clean-up are left out.
+fn model_sky(trust: &[Trust], classes: &[PixelClass], photo: &Photo) -> Vec<bool> {
+    let (cells_x, cells_y) = (photo.cells_x, photo.cells_y);
+    let is_sky = |p: usize| classes[p] == PixelClass::Sky;
+    // Per cell: the fractions of trusted and of merely explained sky pixels.
+    let mut trusted = vec![0.0_f32; cells_x * cells_y];
+    let mut explained = vec![0.0_f32; cells_x * cells_y];
+    for cy in 0..cells_y {
+        for cx in 0..cells_x {
+            let (xs, ys) = photo.cell_ranges(cx, cy);
+            let n = (xs.len() * ys.len()) as f32;
+            let (mut t, mut e) = (0.0_f32, 0.0_f32);
+            for y in ys {
+                for x in xs.clone() {
+                    let p = y * photo.width + x;
+                    match trust[p] {
+                        Trust::Trusted if is_sky(p) => t += 1.0,
+                        Trust::BelowTrusted if is_sky(p) => e += 1.0,
+                        _ => {}
+                    }
+                }
+            }
+            trusted[cy * cells_x + cx] = t / n;
+            explained[cy * cells_x + cx] = e / n;
+        }
+    }
+    // A cell is reached when it is mostly trusted sky, or mostly sky the model explains with
+    // trusted sky somewhere above it (in its column or the next ones): clouds in between do not
+    // matter, the sky below them is as far from the horizon as theirs.
+    let mut trusted_above = vec![false; cells_x];
+    let mut reached = vec![false; cells_x * cells_y];
+    for cy in 0..cells_y {
+        let row = cy * cells_x;
+        for cx in 0..cells_x {
+            let i = row + cx;
+            let above = (cx.saturating_sub(1)..(cx + 2).min(cells_x)).any(|nx| trusted_above[nx]);
+            reached[i] = trusted[i] >= 0.5 || (above && trusted[i] + explained[i] >= 0.5);
+        }
+        for cx in 0..cells_x {
+            trusted_above[cx] |= trusted[row + cx] >= 0.5;
+        }
+    }
+    (0..trust.len())
+        .map(|p| {
+            let cell = (p / photo.width / photo.cell) * cells_x + (p % photo.width) / photo.cell;
+            is_sky(p)
+                && (trust[p] == Trust::Trusted
+                    || (trust[p] == Trust::BelowTrusted && reached[cell]))
+        })
+        .collect()
 }
 
 /// Removes cloud specks and fills small sky holes in the cloud. A speck becomes sky, or other
@@ -709,6 +682,7 @@ fn rounds(
     mut sky: Vec<bool>,
     max_rounds: usize,
     known_error: Option<[f32; 3]>,
+    colour: &SkyColour,
     config: &MaskConfig,
 ) -> (Vec<PixelClass>, [f32; 3]) {
     let (width, height) = (photo.width, photo.height);
@@ -746,9 +720,17 @@ fn rounds(
             };
         }
         let departing = departures(photo, &model, &usable, &sky, config);
-        split_departures(photo, &model.colours, &departing, &mut classes, config);
+        let trust = split_departures(
+            photo,
+            &model.colours,
+            &departing,
+            &sky,
+            colour,
+            &mut classes,
+            config,
+        );
         clean_up(&mut classes, width, height, config);
-        let new_sky: Vec<bool> = classes.iter().map(|&c| c == PixelClass::Sky).collect();
+        let new_sky = model_sky(&trust, &classes, photo);
         cloud = classes.iter().map(|&c| c == PixelClass::Cloud).collect();
         let changed = new_sky.iter().zip(&sky).filter(|(a, b)| a != b).count();
         sky = new_sky;
@@ -790,6 +772,56 @@ fn reduce(photo: &Photo, other: &[bool], factor: usize) -> (Vec<[u8; 3]>, Vec<bo
     (codes, reduced_other, width, height)
 }
 
+/// The rounds of a big photo: at `1 / factor` of its size until the classes settle, then one
+/// at full size from the sky found, to place the edges. The reduced rounds' model error stands
+/// in for the full size's: it is measured a few times farther out, so it errs on the wide side,
+/// and it saves a fill.
+fn reduced_rounds(
+    photo: &Photo,
+    other: &[bool],
+    usable: &[bool],
+    factor: usize,
+    colour: &SkyColour,
+    config: &MaskConfig,
+) -> Vec<PixelClass> {
+    let (width, height, cell) = (photo.width, photo.height, photo.cell);
+    let (small_codes, small_other, small_width, small_height) = reduce(photo, other, factor);
+    let small = Photo::new(&small_codes, small_width, small_height, cell);
+    let small_usable: Vec<bool> = small_other.iter().map(|o| !o).collect();
+    let area = factor * factor;
+    let small_config = MaskConfig {
+        min_cloud_pixels: config.min_cloud_pixels.div_ceil(area),
+        max_hole_pixels: config.max_hole_pixels.div_ceil(area),
+        ..config.clone()
+    };
+    let sky = sky_coloured(&small, &small_usable, colour);
+    let (small_classes, model_error) = rounds(
+        &small,
+        &small_other,
+        sky,
+        config.max_iterations,
+        None,
+        colour,
+        &small_config,
+    );
+    let sky: Vec<bool> = (0..width * height)
+        .map(|p| {
+            let (x, y) = (p % width, p / width);
+            usable[p] && small_classes[(y / factor) * small_width + x / factor] == PixelClass::Sky
+        })
+        .collect();
+    rounds(
+        photo,
+        other,
+        sky,
+        FULL_SIZE_ROUNDS,
+        Some(model_error),
+        colour,
+        config,
+    )
+    .0
+}
+
 /// The classes of every pixel; the arguments are checked by the caller.
 pub(crate) fn segment(
     codes: &[[u8; 3]],
@@ -800,7 +832,7 @@ pub(crate) fn segment(
     let cell = config.model_cell.max(1);
     let photo = Photo::new(codes, width, height, cell);
     let other = if config.find_ground {
-        find_other(&photo)
+        find_other(codes, width, height, cell)
     } else {
         vec![false; width * height]
     };
@@ -814,49 +846,27 @@ pub(crate) fn segment(
     while (width / factor) * (height / factor) > MAX_ROUND_PIXELS {
         factor *= 2;
     }
+    let Some(colour) = sky_colour(codes, &usable) else {
+        return vec![PixelClass::Other; width * height];
+    };
     let mut classes = if factor == 1 {
-        let sky = chromatic_pixels(&photo, &usable);
-        rounds(&photo, &other, sky, config.max_iterations, None, config).0
-    } else {
-        let (small_codes, small_other, small_width, small_height) = reduce(&photo, &other, factor);
-        let small = Photo::new(&small_codes, small_width, small_height, cell);
-        let small_usable: Vec<bool> = small_other.iter().map(|o| !o).collect();
-        let area = factor * factor;
-        let small_config = MaskConfig {
-            min_cloud_pixels: config.min_cloud_pixels.div_ceil(area),
-            max_hole_pixels: config.max_hole_pixels.div_ceil(area),
-            ..config.clone()
-        };
-        let sky = chromatic_pixels(&small, &small_usable);
-        let (small_classes, model_error) = rounds(
-            &small,
-            &small_other,
-            sky,
-            config.max_iterations,
-            None,
-            &small_config,
-        );
-        let sky: Vec<bool> = (0..width * height)
-            .map(|p| {
-                let (x, y) = (p % width, p / width);
-                usable[p]
-                    && small_classes[(y / factor) * small_width + x / factor] == PixelClass::Sky
-            })
-            .collect();
-        // The reduced rounds' model error stands in for the full size's: it is measured a few
-        // times farther out, so it errs on the wide side, and it saves a fill.
+        let sky = sky_coloured(&photo, &usable, &colour);
         rounds(
             &photo,
             &other,
             sky,
-            FULL_SIZE_ROUNDS,
-            Some(model_error),
+            config.max_iterations,
+            None,
+            &colour,
             config,
         )
         .0
+    } else {
+        reduced_rounds(&photo, &other, &usable, factor, &colour, config)
     };
+    keep_sky_coloured(&photo, &mut classes, &colour);
     // An overcast photo: what passes for sky is no more colourful than the cloud.
-    if config.allow_overcast && is_overcast(&photo, &classes) {
+    if config.allow_overcast && is_overcast(&photo, &classes, &colour) {
         for class in classes.iter_mut() {
             if *class == PixelClass::Sky {
                 *class = PixelClass::Cloud;
@@ -876,36 +886,110 @@ pub(crate) fn segment(
     classes
 }
 
-/// Whether the sky found is not clear sky: the least colourful quarter of the cloud (its
-/// cores, away from the sky it veils) has at least [`OVERCAST_CHROMA_RATIO`] times the chroma of
-/// the median sky pixel. Clear sky, blue or sunset orange, is far more colourful than the cores
-/// of the clouds in it; the lighter and darker parts of an overcast deck are about equally so.
-fn is_overcast(photo: &Photo, classes: &[PixelClass]) -> bool {
-    let mut histograms = [[0_u64; 256]; 2];
-    for (code, class) in photo.codes.iter().zip(classes) {
-        let c = chroma(as_f32(*code)) as usize;
-        match class {
-            PixelClass::Sky => histograms[0][c] += 1,
-            PixelClass::Cloud => histograms[1][c] += 1,
+/// Gives back to the sky every cloud component (8-connected) that has kept the colour of the
+/// sky around it: even its least sky-coloured tenth (of the pixels' 3 x 3 means, so that noise
+/// does not count) keeps `1 - SATURATION_LOSS` of the median sky saturation of the sky pixels
+/// bordering it. Cloud turns the sky toward white, grey or black, at least in its core; a
+/// region that only departs from a sky model extrapolated too far (the flat sky below a
+/// horizon's kink) does not.
+fn keep_sky_coloured(photo: &Photo, classes: &mut [PixelClass], colour: &SkyColour) {
+    let (width, height) = (photo.width, photo.height);
+    let cloud: Vec<bool> = classes.iter().map(|&c| c == PixelClass::Cloud).collect();
+    let (labels, sizes) = components(&cloud, width, height, Connectivity::Eight);
+    if sizes.is_empty() {
+        return;
+    }
+    let saturation = |p: usize| colour.saturation(as_f32(photo.codes[p]));
+    let mean_saturation = |p: usize| colour.saturation(photo.mean_3x3(p % width, p / width));
+    let mut inside: Vec<Vec<f32>> = vec![Vec::new(); sizes.len()];
+    let mut border: Vec<Vec<f32>> = vec![Vec::new(); sizes.len()];
+    for p in 0..width * height {
+        match classes[p] {
+            PixelClass::Cloud => inside[labels[p] as usize - 1].push(mean_saturation(p)),
+            PixelClass::Sky => {
+                let (x, y) = (p % width, p / width);
+                let neighbours = [
+                    (x > 0).then(|| p - 1),
+                    (x + 1 < width).then(|| p + 1),
+                    (y > 0).then(|| p - width),
+                    (y + 1 < height).then(|| p + width),
+                ];
+                let mut seen = [0_u32; 4];
+                for (slot, q) in neighbours.into_iter().flatten().enumerate() {
+                    let label = labels[q];
+                    if label != 0 && !seen.contains(&label) {
+                        seen[slot] = label;
+                        border[label as usize - 1].push(saturation(p));
+                    }
+                }
+            }
             PixelClass::Other => {}
         }
     }
-    let quantile = |h: &[u64; 256], q: f64| -> Option<f32> {
-        let total: u64 = h.iter().sum();
-        let mut seen = 0;
-        for (value, &n) in h.iter().enumerate() {
-            seen += n;
-            if total > 0 && seen as f64 >= q * total as f64 {
-                return Some(value as f32);
-            }
+    let sky_coloured: Vec<bool> = inside
+        .iter_mut()
+        .zip(border.iter_mut())
+        .map(|(inside, border)| {
+            let tenth = inside.len() / 10;
+            let (_, least, _) = inside.select_nth_unstable_by(tenth, f32::total_cmp);
+            !border.is_empty() && *least >= (1.0 - SATURATION_LOSS) * median(border).max(0.0)
+        })
+        .collect();
+    for (class, &label) in classes.iter_mut().zip(&labels) {
+        if label != 0 && sky_coloured[label as usize - 1] {
+            *class = PixelClass::Sky;
         }
-        None
-    };
-    match (
-        quantile(&histograms[0], 0.5),
-        quantile(&histograms[1], 0.25),
-    ) {
-        (Some(sky), Some(cloud_core)) => cloud_core >= OVERCAST_CHROMA_RATIO * sky,
-        _ => false,
     }
+}
+
+/// Whether the sky found is not clear sky (the lighter and darker parts of a cloud deck): what
+/// passes for sky is grey (its median sky saturation below [`MIN_SKY_SATURATION`]), or the
+/// cloud found is as colourful as it (the least colourful quarter of the cloud keeps
+/// [`OVERCAST_CHROMA_RATIO`] of the sky's median chroma: a colour cast over the whole frame,
+/// as under a storm) and is no mere fringe (at least [`OVERCAST_MIN_CLOUD_SHARE`] of the sky and
+/// cloud).
+fn is_overcast(photo: &Photo, classes: &[PixelClass], colour: &SkyColour) -> bool {
+    let mut saturations = Vec::new();
+    let mut chroma_histograms = [[0_u64; 256]; 2];
+    for (code, class) in photo.codes.iter().zip(classes) {
+        let c = as_f32(*code);
+        let bin = (chroma(c) as usize).min(255);
+        match class {
+            PixelClass::Sky => {
+                saturations.push(colour.saturation(c));
+                chroma_histograms[0][bin] += 1;
+            }
+            PixelClass::Cloud => chroma_histograms[1][bin] += 1,
+            PixelClass::Other => {}
+        }
+    }
+    if saturations.is_empty() {
+        return false;
+    }
+    if median(&mut saturations) < MIN_SKY_SATURATION {
+        return true;
+    }
+    let (n_sky, n_cloud) = (
+        chroma_histograms[0].iter().sum::<u64>(),
+        chroma_histograms[1].iter().sum::<u64>(),
+    );
+    if (n_cloud as f64) < f64::from(OVERCAST_MIN_CLOUD_SHARE) * (n_sky + n_cloud) as f64 {
+        return false;
+    }
+    let sky_chroma = quantile(&chroma_histograms[0], 0.5);
+    let cloud_chroma = quantile(&chroma_histograms[1], 0.25);
+    cloud_chroma >= OVERCAST_CHROMA_RATIO * sky_chroma
+}
+
+/// The value below which a fraction `q` of what a histogram of code values counts lies.
+fn quantile(histogram: &[u64; 256], q: f64) -> f32 {
+    let total: u64 = histogram.iter().sum();
+    let mut seen = 0;
+    for (value, &n) in histogram.iter().enumerate() {
+        seen += n;
+        if seen as f64 >= q * total as f64 {
+            return value as f32;
+        }
+    }
+    255.0
 }
