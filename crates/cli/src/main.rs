@@ -7,7 +7,8 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use cloudfit_estimate::{
-    Comparison, DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, Progress, RenderJob, SearchConfig,
+    Comparison, DEFAULT_MAX_SIZE, EstimateJob, MaskJob, PrecomputeConfig, Progress, RenderJob,
+    SearchConfig,
 };
 use cloudfit_integrator::RenderConfig;
 
@@ -91,6 +92,23 @@ enum Command {
         /// about 1.7 times faster at an RMSE of 2e-5 (docs/PERFORMANCE.md).
         #[arg(long, default_value_t = RenderConfig::default().step, value_parser = positive_step)]
         step: f64,
+    },
+    /// Find the cloud in a photo and write it as the mask `estimate --mask` takes.
+    Mask {
+        /// The photo (PNG or JPEG).
+        #[arg(long)]
+        photo: PathBuf,
+        /// The mask to write: a PNG at the photo's size, white = cloud, black = the rest.
+        #[arg(long)]
+        out: PathBuf,
+        /// A PNG of the three classes to write too: sky blue, cloud white, other (ground, the
+        /// sun, a kite) brown.
+        #[arg(long)]
+        classes: Option<PathBuf>,
+        /// Longest side of the working image the cloud is found at (as `estimate` does); the
+        /// outputs are scaled back up to the photo's size.
+        #[arg(long, default_value_t = DEFAULT_MAX_SIZE)]
+        max_size: usize,
     },
     /// Print a volume's dimensions, bounds and density statistics.
     Info {
@@ -317,6 +335,34 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let (w, h, cloud) = cloudfit_estimate::run_render(&job)?;
             println!("wrote {} ({w}x{h}, {cloud} cloud pixels)", out.display());
+        }
+        Command::Mask {
+            photo,
+            out,
+            classes,
+            max_size,
+        } => {
+            let job = MaskJob {
+                photo,
+                out: out.clone(),
+                classes: classes.clone(),
+                max_size,
+            };
+            let report = cloudfit_estimate::run_mask(&job)?;
+            let (w, h) = report.size;
+            let (ww, wh) = report.working_size;
+            let c = report.counts;
+            let n = (c.sky + c.cloud + c.other).max(1) as f64;
+            println!(
+                "wrote {} ({w}x{h}); found at {ww}x{wh}: cloud {:.1} %, sky {:.1} %, other {:.1} %",
+                out.display(),
+                100.0 * c.cloud as f64 / n,
+                100.0 * c.sky as f64 / n,
+                100.0 * c.other as f64 / n
+            );
+            if let Some(classes) = classes {
+                println!("wrote {}", classes.display());
+            }
         }
         Command::Info { volume, grid } => {
             let data = cloudfit_volume::read_volume(&volume, grid.as_deref())?;

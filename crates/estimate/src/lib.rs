@@ -9,8 +9,9 @@
 //! render, the composite, the convergence plot and a report. When the photo shows the volume's
 //! own cloud through the scene's camera, it compares pixel by pixel instead ([`search_pixels`],
 //! [`Comparison`]), and it can estimate the sun's direction that way ([`estimate_sun`]).
-//! [`run_render`] is `cloudfit render`, [`run_demo`] is `cloudfit demo`, and [`synth_case`]
-//! makes the synthetic photos that the demo and `cargo xtask validate` estimate back.
+//! [`run_render`] is `cloudfit render`, [`run_mask`] is `cloudfit mask`, [`run_demo`] is
+//! `cloudfit demo`, and [`synth_case`] makes the synthetic photos that the demo and
+//! `cargo xtask validate` estimate back.
 //!
 //! It is not a renderer (see `cloudfit-integrator`) nor a command-line tool (see `cloudfit`).
 //!
@@ -35,6 +36,7 @@
 mod demo;
 mod error;
 mod ga_bridge;
+mod mask;
 mod objective;
 mod pipeline;
 pub mod plot;
@@ -47,6 +49,7 @@ pub mod transport;
 
 pub use demo::{DemoOutcome, compare, demo_spec, run_demo};
 pub use error::EstimateError;
+pub use mask::{CLASS_COLOURS, MaskJob, MaskReport, run_mask};
 pub use objective::{AirSearch, Evaluation, Metric, Objective};
 pub use pipeline::{
     DEFAULT_MAX_SIZE, EstimateJob, EstimateReport, RenderJob, Timings, run_estimate, run_render,

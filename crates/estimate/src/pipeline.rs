@@ -734,14 +734,14 @@ fn median_colour(pixels: &[[f32; 3]], mask: &[bool]) -> [f32; 3] {
     })
 }
 
-/// Nearest-neighbour resampling of a mask to another size.
-fn upscale_nearest(
-    mask: &[bool],
+/// Nearest-neighbour resampling of a mask (or any per-pixel label) to another size.
+pub(crate) fn upscale_nearest<T: Copy>(
+    mask: &[T],
     width: usize,
     height: usize,
     new_width: usize,
     new_height: usize,
-) -> Vec<bool> {
+) -> Vec<T> {
     if (width, height) == (new_width, new_height) {
         return mask.to_vec();
     }

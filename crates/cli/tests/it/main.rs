@@ -165,3 +165,118 @@ fn bad_inputs_get_clear_errors() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn mask_writes_a_mask_that_estimate_takes_and_the_classes() {
+    let dir = temp_dir("mask");
+    let photo = testdata("cumulus/photo.png");
+    let (mask_path, classes_path) = (dir.join("mask.png"), dir.join("classes.png"));
+    // A working size below the photo's 160 x 120: the mask comes back at the photo's size.
+    let out = cloudfit(&[
+        "mask",
+        "--photo",
+        photo.to_str().unwrap(),
+        "--out",
+        mask_path.to_str().unwrap(),
+        "--classes",
+        classes_path.to_str().unwrap(),
+        "--max-size",
+        "80",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("160x120") && stdout.contains("80x60"),
+        "{stdout}"
+    );
+    // `estimate --mask` reads a mask at the photo's size.
+    let mask = cloudfit_scene::load_mask(&mask_path, 160, 120).expect("the mask loads");
+    let truth = cloudfit_scene::load_mask(&testdata("cumulus/mask.png"), 160, 120).unwrap();
+    let both = mask.iter().zip(&truth).filter(|(a, b)| **a && **b).count();
+    let either = mask.iter().zip(&truth).filter(|(a, b)| **a || **b).count();
+    assert!(both as f64 > 0.6 * either as f64, "{both} of {either}");
+    // The classes: sky blue, cloud white, nothing else in a photo of sky and cloud only.
+    let classes = cloudfit_scene::load_photo(&classes_path).expect("the classes load");
+    assert_eq!((classes.width, classes.height), (160, 120));
+    for (code, &cloud) in classes.codes.iter().zip(&mask) {
+        let expected = if cloud {
+            [255, 255, 255]
+        } else {
+            [40, 110, 230]
+        };
+        assert_eq!(*code, expected);
+    }
+}
+
+#[test]
+fn mask_refuses_bad_photos_naming_the_file() {
+    let dir = temp_dir("mask-errors");
+    let out = dir.join("mask.png");
+    let missing = dir.join("missing.jpg");
+    check_error(
+        &[
+            "mask",
+            "--photo",
+            missing.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "missing.jpg",
+    );
+    let not_an_image = dir.join("notes.png");
+    std::fs::write(&not_an_image, "a text file, not a picture").unwrap();
+    check_error(
+        &[
+            "mask",
+            "--photo",
+            not_an_image.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "notes.png",
+    );
+    // A cloudless photo: the error says so and names it.
+    let clear = dir.join("clear.png");
+    cloudfit_scene::write_png_codes(&clear, 64, 48, &vec![[70, 130, 210]; 64 * 48]).unwrap();
+    check_error(
+        &[
+            "mask",
+            "--photo",
+            clear.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "clear.png: no cloud found",
+    );
+    // The output may not overwrite the photo, and must be a PNG.
+    let photo = testdata("cumulus/photo.png");
+    check_error(
+        &[
+            "mask",
+            "--photo",
+            photo.to_str().unwrap(),
+            "--out",
+            photo.to_str().unwrap(),
+        ],
+        "photo.png",
+    );
+    let jpeg = dir.join("mask.jpg");
+    check_error(
+        &[
+            "mask",
+            "--photo",
+            photo.to_str().unwrap(),
+            "--out",
+            jpeg.to_str().unwrap(),
+        ],
+        "mask.jpg",
+    );
+    assert!(
+        !out.exists() && !jpeg.exists(),
+        "nothing written on an error"
+    );
+}
