@@ -36,12 +36,14 @@
 mod demo;
 mod error;
 mod ga_bridge;
-mod mask;
+mod mask_job;
+mod masks;
 mod objective;
 mod pipeline;
-pub mod plot;
+mod pixel_rays;
 mod prepare;
 mod search;
+mod setup;
 mod simplex;
 mod sun;
 mod synth;
@@ -49,15 +51,25 @@ pub mod transport;
 
 pub use demo::{DemoOutcome, compare, demo_spec, run_demo};
 pub use error::EstimateError;
-pub use mask::{CLASS_COLOURS, MaskJob, MaskReport, run_mask};
+pub use mask_job::{CLASS_COLOURS, MaskJob, MaskReport, run_mask};
+pub use masks::{ALIGNED_WITHIN_PIXELS, MaskAlignment};
 pub use objective::{AirSearch, Evaluation, Metric, Objective};
 pub use pipeline::{
-    DEFAULT_MAX_SIZE, EstimateJob, EstimateReport, RenderJob, Timings, run_estimate, run_render,
+    DEFAULT_MAX_SIZE, EstimateJob, EstimateReport, Pinned, RenderJob, Timings, pinned_parameters,
+    run_estimate, run_render,
+};
+pub use pixel_rays::{
+    MAX_SUPERSAMPLING, MIN_SUPERSAMPLING, PixelSamples, sub_pixels, supersampling,
 };
 pub use prepare::{PrecomputeConfig, Stage, volume_info};
 pub use search::{
-    Comparison, HistoryEntry, PIXEL_MATCH_OVERLAP, Progress, Range, SearchConfig, SearchResult,
-    emd_similarity, search, search_pixels,
+    Compared, Comparison, HistoryEntry, PIXEL_MATCH_OVERLAP, Phase, PhotoFacts, PhotoTarget,
+    Progress, Range, RangeOverrides, Ranges, SearchConfig, SearchResult, Tuning, emd_similarity,
+    search, search_pixels,
 };
+pub use setup::{ComparisonChoice, EstimateInputs, EstimateSetup};
 pub use sun::{FitRanges, SunEstimate, SunSearchConfig, SunStage, angles_of, estimate_sun};
-pub use synth::{SynthCase, SynthFiles, SynthSpec, framing_camera, synth_case, write_synth_case};
+pub use synth::{
+    PHOTO_SUB_PIXELS, SynthCase, SynthFiles, SynthSpec, framing_camera, synth_case,
+    synth_case_sampled, write_synth_case,
+};

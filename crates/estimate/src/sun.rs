@@ -22,7 +22,9 @@
 use std::time::Instant;
 
 use cloudfit_integrator::{CloudTerms, Evaluator, EvaluatorConfig, Params};
-use cloudfit_lightpath::{SunDepthConfig, ViewConfig, ViewPaths, ViewSamples};
+
+use crate::pixel_rays::{PixelEvaluator, PixelSamples};
+use cloudfit_lightpath::{SunDepthConfig, ViewConfig, ViewPaths};
 use glam::DVec3;
 use serde::Serialize;
 
@@ -537,7 +539,7 @@ fn sums_for(terms: &CloudTerms, data: &PixelData, sun_color: [f64; 3]) -> [Chann
 /// `steps` golden-section steps around the best point of the scan.
 #[allow(clippy::too_many_arguments)]
 fn fit_extinction(
-    evaluator: &Evaluator<'_>,
+    evaluator: &PixelEvaluator<'_>,
     data: &PixelData,
     sun_color: [f64; 3],
     ranges: &FitRanges,
@@ -646,13 +648,13 @@ pub(crate) fn usable_pixels(
 /// the extinction by a scan and a golden-section search, albedo, ambient and air in closed
 /// form, over at most [`SunSearchConfig::final_pixels`] of the photo's unclipped cloud pixels
 /// that the render sees too. Returns the parameters and, after each extinction tried, the
-/// seconds since the fit began and the lowest RMS residual so far.
+/// seconds since the fit began, the lowest RMS residual so far and the parameters there.
 ///
 /// # Errors
 /// [`EstimateError::Input`] when fewer than 50 pixels are usable.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn fit_pixels(
-    samples: &ViewSamples,
+    samples: &PixelSamples,
     sky_per_cloud_pixel: &[[f32; 3]],
     photo: &[[f32; 3]],
     photo_mask: &[bool],
@@ -660,16 +662,16 @@ pub(crate) fn fit_pixels(
     air_distance: f64,
     ranges: &FitRanges,
     config: &SunSearchConfig,
-) -> Result<(Params, Vec<(f64, f64)>), EstimateError> {
+) -> Result<(Params, Vec<FitStep>), EstimateError> {
     let block = config.pixel_block.max(1);
-    let wanted = usable_pixels(photo, photo_mask, usize::MAX, samples.width(), block);
+    let wanted = usable_pixels(photo, photo_mask, usize::MAX, samples.width, block);
     let mut is_wanted = vec![false; photo.len()];
     for &p in &wanted {
         is_wanted[p as usize] = true;
     }
     // The samples' cloud pixels come in the order they were asked for (block by block).
-    let candidates: Vec<u32> = (0..samples.cloud_pixel_count() as u32)
-        .filter(|&i| is_wanted[samples.cloud_pixels()[i as usize] as usize])
+    let candidates: Vec<u32> = (0..samples.len() as u32)
+        .filter(|&i| is_wanted[samples.pixels[i as usize] as usize])
         .collect();
     let subset: Vec<u32> = if block == 1 && candidates.len() > config.final_pixels.max(1) {
         let stride = candidates.len() as f64 / config.final_pixels.max(1) as f64;
@@ -679,23 +681,29 @@ pub(crate) fn fit_pixels(
     } else {
         candidates
     };
-    let pixels: Vec<u32> = subset
-        .iter()
-        .map(|&i| samples.cloud_pixels()[i as usize])
-        .collect();
+    let pixels: Vec<u32> = subset.iter().map(|&i| samples.pixels[i as usize]).collect();
     let (data, kept) = PixelData::grouped(
         &pixels,
-        samples.width(),
+        samples.width,
         block,
         |k| photo[pixels[k] as usize],
         |k| sky_per_cloud_pixel[subset[k] as usize],
     );
     enough_groups(&data, block, "too few to fit")?;
     let subset: Vec<u32> = kept.iter().map(|&k| subset[k as usize]).collect();
-    let evaluator = Evaluator::with_subset(samples, subset, EvaluatorConfig::default());
+    let evaluator = PixelEvaluator::with_subset(samples, &subset, EvaluatorConfig::default());
     let start = Instant::now();
-    let mut history: Vec<(f64, f64)> = Vec::new();
+    let mut history: Vec<FitStep> = Vec::new();
     let groups = data.group_count();
+    let air_distance = air_distance.max(1e-300);
+    let params_of = |fit: &Fit| Params {
+        extinction: fit.extinction,
+        albedo: fit.albedo,
+        ambient: fit.ambient,
+        air_extinction: fit
+            .transmittance
+            .map(|t| -t.max(1e-300).ln() / air_distance),
+    };
     let fit = fit_extinction(
         &evaluator,
         &data,
@@ -706,22 +714,28 @@ pub(crate) fn fit_pixels(
         None,
         &mut |fit| {
             let rms = (fit.residual.max(0.0) / (3 * groups) as f64).sqrt();
-            let best = history.last().map_or(rms, |h| h.1.min(rms));
-            history.push((start.elapsed().as_secs_f64(), best));
+            let seconds = start.elapsed().as_secs_f64();
+            let step = match history.last() {
+                Some(last) if last.rms <= rms => FitStep { seconds, ..*last },
+                _ => FitStep {
+                    seconds,
+                    rms,
+                    params: params_of(fit),
+                },
+            };
+            history.push(step);
         },
     );
-    let air_distance = air_distance.max(1e-300);
-    Ok((
-        Params {
-            extinction: fit.extinction,
-            albedo: fit.albedo,
-            ambient: fit.ambient,
-            air_extinction: fit
-                .transmittance
-                .map(|t| -t.max(1e-300).ln() / air_distance),
-        },
-        history,
-    ))
+    Ok((params_of(&fit), history))
+}
+
+/// One step of the pixel fit, for the history: seconds since the fit began, the lowest RMS
+/// residual so far and the parameters there.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct FitStep {
+    pub seconds: f64,
+    pub rms: f64,
+    pub params: Params,
 }
 
 /// Estimates the sun's direction from the photo's pixels.
@@ -787,7 +801,11 @@ pub fn estimate_sun(
      -> Result<Fit, EstimateError> {
         let sun = stage.sun_depth(direction, lattice)?;
         let samples = paths.samples(stage.grid, &sun);
-        let evaluator = Evaluator::with_subset(&samples, kept.clone(), EvaluatorConfig::default());
+        let evaluator = PixelEvaluator::centre(Evaluator::with_subset(
+            &samples,
+            kept.clone(),
+            EvaluatorConfig::default(),
+        ));
         evaluated += 1;
         progress(evaluated, total_steps);
         let fit = match around {
@@ -1121,6 +1139,8 @@ mod recovery {
         }
     }
 
+    /// On the photo's radiance before rounding, the linear fit at the true sun and extinction
+    /// is exact up to f32 storage; the rounding to 8-bit codes alone moves air by ~0.3 %.
     #[test]
     fn pixel_fit_at_the_true_sun_recovers_the_parameters() {
         let case = small_case();
@@ -1129,35 +1149,45 @@ mod recovery {
         let pixels: Vec<u32> = (0..case.mask.len() as u32)
             .filter(|&p| case.mask[p as usize] && case.photo[p as usize].iter().all(|&c| c < 255))
             .collect();
+        // Each pixel the mean of its sub-pixel rays, as the photo's were made.
+        let k = crate::PHOTO_SUB_PIXELS;
+        let fine = stage.scaled(k, stage.sky.clone()).unwrap();
+        let rays = crate::sub_pixels(&pixels, spec.width, k);
         let paths = ViewPaths::new(
-            &stage.medium(),
-            &stage.camera,
-            &pixels,
+            &fine.medium(),
+            &fine.camera,
+            &rays,
             &ViewConfig { step: 0.25 },
         )
         .unwrap();
         let sun = stage
             .sun_depth(spec.sun_direction, &SunDepthConfig::default())
             .unwrap();
-        let samples = paths.samples(stage.grid, &sun);
+        let samples = PixelSamples {
+            rays: paths.samples(stage.grid, &sun).of_pixels(&rays),
+            pixels: pixels.clone(),
+            rays_per_pixel: k * k,
+            width: spec.width,
+        }
+        .seeing_the_cloud();
         let sky_image = stage.sky_image();
-        let kept = paths.cloud_pixels();
+        let kept = &samples.pixels;
         let (data, positions) = PixelData::grouped(
             kept,
             spec.width,
             1,
-            |k| case.photo[kept[k] as usize].map(srgb_decode),
-            |k| sky_image[kept[k] as usize],
+            |i| case.radiance[kept[i] as usize],
+            |i| sky_image[kept[i] as usize],
         );
         assert_eq!(positions.len(), kept.len());
-        let evaluator = Evaluator::new(&samples, EvaluatorConfig::default());
+        let evaluator = PixelEvaluator::new(&samples, EvaluatorConfig::default());
         let terms = evaluator.terms(spec.truth.extinction);
         let sums = sums_for(&terms, &data, stage.sun_color);
         let ranges = paper_ranges();
         let fit = fit_linear(&sums, &ranges);
         let (albedo, ambient) = (fit.albedo, fit.ambient);
         let air = fit.transmittance.map(|t| -t.ln());
-        let close = |a: f64, b: f64| (a / b - 1.0).abs() < 0.005;
+        let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-5;
         assert!(close(albedo, spec.truth.albedo), "{albedo}");
         assert!(close(ambient, spec.truth.ambient), "{ambient}");
         for c in 0..3 {

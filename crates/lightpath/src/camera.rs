@@ -1,4 +1,4 @@
-//! The pinhole camera of DESIGN section 4.
+//! The pinhole camera of docs/CONVENTIONS.md section 3.
 
 use glam::DVec3;
 
@@ -70,6 +70,24 @@ impl Camera {
             tan_half_fov_y: (fov_y_deg.to_radians() * 0.5).tan(),
             width,
             height,
+        })
+    }
+
+    /// The same camera with an image of `width x height` pixels (the same view and field of
+    /// view): `k` times the size on each side gives each pixel's `k x k` sub-pixel rays.
+    ///
+    /// # Errors
+    /// [`LightpathError::Camera`] when a size is zero.
+    pub fn with_size(&self, width: usize, height: usize) -> Result<Self, LightpathError> {
+        if width == 0 || height == 0 {
+            return Err(LightpathError::Camera(format!(
+                "image size {width}x{height} has a zero side"
+            )));
+        }
+        Ok(Self {
+            width,
+            height,
+            ..self.clone()
         })
     }
 

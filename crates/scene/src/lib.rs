@@ -1,4 +1,4 @@
-//! Every file a user hands cloudfit or gets back, read and written as DESIGN section 4 fixes them.
+//! Every file a user hands cloudfit or gets back, read and written as docs/CONVENTIONS.md fixes them.
 //!
 //! The primary thing provided by this crate is [`load_scene`], which reads a `scene.json` (the
 //! volume, camera, sun, sky and air of one job) into a [`Scene`] with its density grid loaded and
@@ -49,8 +49,8 @@
 //! ```
 #![deny(missing_docs)]
 
+mod de;
 mod error;
-mod json;
 mod output;
 mod params;
 mod photo;
@@ -64,8 +64,8 @@ pub use output::{
 pub use params::{load_params, parse_params, write_params};
 pub use photo::{Photo, load_mask, load_photo, resize_mask, working_size};
 pub use scene::{
-    CameraSpec, Scene, SceneFile, SkySpec, SunSpec, VolumeSpec, load_scene, parse_scene,
-    sun_direction_from_angles, write_scene,
+    CameraSpec, RangesSpec, Scene, SceneFile, SkySpec, SunSpec, VolumeSpec, load_scene,
+    parse_scene, sun_direction_from_angles, write_scene,
 };
 
 /// Most pixels an image may have, read or written (100 megapixels); also the most a camera's

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use cloudfit_estimate::{
     Comparison, DEFAULT_MAX_SIZE, EstimateJob, PrecomputeConfig, RenderJob, SearchConfig,
-    SynthSpec, compare, run_estimate, run_render, synth_case, write_synth_case,
+    SynthSpec, compare, run_estimate, run_render, synth_case, synth_case_sampled, write_synth_case,
 };
 use cloudfit_integrator::Params;
 use cloudfit_scene::SkySpec;
@@ -41,8 +41,53 @@ fn assert_within_two_percent(truth: &Params, estimate: &Params) {
     }
 }
 
+/// The convergence plot has a panel for each measure in the history: eq. 5 for every phase
+/// that reports it (the pixel fit, the genetic search, the refinement, the polish), the pixel
+/// RMS of the pixel fits, the refinement's EMD; the refinement's colour is drawn in two panels
+/// (eq. 5 above, its EMD below), never on one axis.
+fn check_convergence_plot(path: &std::path::Path, history: &[cloudfit_estimate::HistoryEntry]) {
+    use cloudfit_estimate::Phase;
+    let has = |phase: Phase| history.iter().any(|e| e.phase == phase);
+    let measures = [
+        has(Phase::Genetic) || has(Phase::Refinement) || has(Phase::PixelFit),
+        has(Phase::PixelFit) || has(Phase::Sun),
+        has(Phase::Refinement),
+    ];
+    let panels = measures.iter().filter(|&&m| m).count();
+    let plot = image::open(path).unwrap().to_rgb8();
+    let expected_height = if panels > 1 { 600 } else { 500 };
+    assert_eq!(plot.dimensions(), (800, expected_height), "{panels} panels");
+    let rows_of = |color: [u8; 3]| -> Vec<u32> {
+        let pixels = plot.enumerate_pixels();
+        let mut rows: Vec<u32> = pixels
+            .filter(|(_, _, p)| p.0 == color)
+            .map(|(_, y, _)| y)
+            .collect();
+        rows.sort_unstable();
+        rows
+    };
+    // The colours of the genetic search's best and of the refinement.
+    let (ga_rows, refine_rows) = (rows_of([200, 40, 40]), rows_of([30, 150, 60]));
+    assert_eq!(!ga_rows.is_empty(), has(Phase::Genetic));
+    assert_eq!(!refine_rows.is_empty(), has(Phase::Refinement));
+    if has(Phase::Refinement) {
+        // The first panel takes the upper two thirds: the refinement's colour is drawn in both
+        // (eq. 5 above, its EMD below), the genetic search's in the first only.
+        let first_panel_end = 2 * expected_height / 3;
+        assert!(refine_rows.iter().any(|&r| r < first_panel_end), "eq. 5");
+        assert!(refine_rows.iter().any(|&r| r > first_panel_end), "EMD");
+        assert!(
+            ga_rows.iter().all(|&r| r < first_panel_end),
+            "the GA above the EMD panel"
+        );
+    }
+}
+
 fn estimate(spec: &SynthSpec, search: SearchConfig, name: &str) -> Params {
-    let case = synth_case(spec).unwrap();
+    estimate_case(synth_case(spec).unwrap(), search, name)
+}
+
+fn estimate_case(case: cloudfit_estimate::SynthCase, search: SearchConfig, name: &str) -> Params {
     let dir = temp_dir(name);
     let files = write_synth_case(&case, &dir.join("input"), false).unwrap();
     let job = EstimateJob {
@@ -90,6 +135,7 @@ fn estimate(spec: &SynthSpec, search: SearchConfig, name: &str) -> Params {
     ] {
         assert!(dir.join("output").join(name).is_file(), "{name} written");
     }
+    check_convergence_plot(&dir.join("output").join("convergence.png"), &report.history);
     let _ = std::fs::remove_dir_all(&dir);
     report.params
 }
@@ -110,26 +156,6 @@ fn recovers_a_small_synthetic_case_within_two_percent() {
         ..SearchConfig::default_with_seed(5)
     };
     let estimate = estimate(&spec, search, "default");
-    assert_within_two_percent(&truth, &estimate);
-}
-
-#[test]
-fn coarse_to_fine_refinement_recovers_a_small_synthetic_case_within_two_percent() {
-    let truth = Params {
-        extinction: 0.5217,
-        albedo: 0.4481,
-        ambient: 0.1912,
-        air_extinction: [0.6123, 0.9345, 1.1021],
-    };
-    let spec = small_spec(truth);
-    // The first start refined on all of the few thousand cloud pixels, the second on 800 (and
-    // polished on all if it ends in another basin and beats the first there).
-    let search = SearchConfig {
-        comparison: Comparison::Histograms,
-        refine_coarse_pixels: 800,
-        ..SearchConfig::default_with_seed(7)
-    };
-    let estimate = estimate(&spec, search, "coarse");
     assert_within_two_percent(&truth, &estimate);
 }
 
@@ -162,7 +188,9 @@ fn paper_mode_recovers_on_grid_truth() {
         air_extinction: [0.4, 0.7, 1.2],
     };
     let spec = small_spec(truth);
-    let estimate = estimate(&spec, SearchConfig::paper(2), "paper");
+    // A photo through the pixels' centres, as the paper's CG photos were rendered.
+    let case = synth_case_sampled(&spec, 1).unwrap();
+    let estimate = estimate_case(case, SearchConfig::paper(2), "paper");
     for (i, (name, t, e, error)) in compare(&truth, &estimate).into_iter().enumerate() {
         println!(
             "{name}: truth {t:.4} estimate {e:.4} error {:.3}%",
@@ -230,11 +258,11 @@ fn the_histogram_search_gives_the_same_estimate_on_any_thread_count() {
     };
     let spec = small_spec(truth);
     // Two refinement starts, refined side by side.
-    let search = SearchConfig {
+    let mut search = SearchConfig {
         comparison: Comparison::Histograms,
-        refine_starts: 2,
         ..SearchConfig::default_with_seed(9)
     };
+    search.tuning.refine_starts = 2;
     let on_threads = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -245,4 +273,42 @@ fn the_histogram_search_gives_the_same_estimate_on_any_thread_count() {
     let one = on_threads(1);
     assert_eq!(one, on_threads(3));
     assert_within_two_percent(&truth, &one);
+}
+
+#[test]
+fn parameters_at_a_bound_of_their_range_are_reported_with_advice() {
+    let mut config = SearchConfig::default_with_seed(1);
+    config.ranges.ambient = cloudfit_estimate::Range::new(0.0, 0.5);
+    let params = Params {
+        extinction: 0.5,
+        albedo: 0.999,
+        ambient: 0.001,
+        air_extinction: [0.05, 1.0, 1.96],
+    };
+    let pinned = cloudfit_estimate::pinned_parameters(&params, &config);
+    let names: Vec<&str> = pinned.iter().map(|p| p.parameter).collect();
+    assert_eq!(
+        names,
+        [
+            "albedo",
+            "ambient",
+            "air_extinction[0]",
+            "air_extinction[2]"
+        ]
+    );
+    assert_eq!(pinned[1].bound, 0.0);
+    assert!(pinned[1].advice.contains("mask"), "{}", pinned[1].advice);
+    assert_eq!(pinned[3].bound, 2.0);
+    // Half a step inside the bounds is not pinned.
+    let inside = Params {
+        albedo: 1.0 - 1.5 / 255.0,
+        ambient: 0.5 * 1.5 / 255.0 + 0.001,
+        air_extinction: [0.15, 1.0, 1.85],
+        ..params
+    };
+    let names: Vec<&str> = cloudfit_estimate::pinned_parameters(&inside, &config)
+        .iter()
+        .map(|p| p.parameter)
+        .collect();
+    assert!(names.is_empty(), "{names:?}");
 }

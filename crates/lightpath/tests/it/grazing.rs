@@ -1,7 +1,7 @@
 //! Grazing rays: rays that run exactly along a face of the grid's box, along an edge of it, along
 //! voxel faces and edges inside it, through its corners, or just outside it.
 //!
-//! The reference is DESIGN section 4's convention: the density is the trilinear interpolation of
+//! The reference is the convention of docs/CONVENTIONS.md section 2: the density is the trilinear interpolation of
 //! the voxel centres with centres outside the grid counted as 0, and 0 strictly outside the box.
 //! So on a face of the box a point has half the value interpolated from the outer layer of
 //! centres (a quarter on an edge), and along an axis-aligned line the density is linear between
@@ -518,7 +518,9 @@ proptest! {
         let max = max_density(&grid);
         let bounds = grid.world_bounds();
         let near_field = SunDepthConfig::default().near_field * grid.voxel_size().min_element();
-        let sun_limit = max * (bounds.size().length() + near_field) * (1.0 + 1e-6);
+        // A sample's path depth: toward the sun plus toward the camera, each at most the
+        // densest voxel over the box's diagonal.
+        let sun_limit = max * (2.0 * bounds.size().length() + near_field) * (1.0 + 1e-6);
 
         let found = samples.cloud_pixels().iter().position(|&p| p as usize == centre);
         if expected > CLOUD_DEPTH_THRESHOLD * (1.0 + 1e-6) {
@@ -543,13 +545,11 @@ proptest! {
                 "pixel ({}, {}): view depth {} vs exact {} (bound {})", x, y, depth, exact, bound
             );
             for sample in samples.pixel_samples(idx) {
-                for value in [sample.sun_start, sample.sun_end] {
-                    let value = f64::from(value);
-                    prop_assert!(
-                        value.is_finite() && value >= 0.0 && value <= sun_limit,
-                        "sun depth {} (limit {})", value, sun_limit
-                    );
-                }
+                let value = f64::from(sample.path_depth);
+                prop_assert!(
+                    value.is_finite() && value >= 0.0 && value <= sun_limit,
+                    "path depth {} (limit {})", value, sun_limit
+                );
                 prop_assert!(sample.mass.is_finite() && sample.mass > 0.0);
             }
         }
