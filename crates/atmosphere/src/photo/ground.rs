@@ -48,6 +48,8 @@ struct Cells {
     luminance: Vec<f32>,
     /// Mean texture, over the 3 x 3 cells around.
     texture: Vec<f32>,
+    /// Whether most of the cell's pixels are in the dark region reaching the border.
+    surround: Vec<bool>,
     /// The 95th percentile of the cells' luminance.
     reference: f32,
 }
@@ -65,7 +67,7 @@ pub(super) fn looks_like_vegetation(c: [f32; 3]) -> bool {
 /// vegetation colours, and the sun's disc with its glare.
 pub(super) fn find_other(codes: &[[u8; 3]], width: usize, height: usize, cell: usize) -> Vec<bool> {
     let mut other = dark_border(codes, width, height);
-    let cells = Cells::new(codes, width, height, cell);
+    let cells = Cells::new(codes, width, height, cell, &other);
     let ground = ground_cells(&cells);
     let horizon = column_horizons(&cells, &ground);
     let horizon = smooth_horizon(&horizon, cells.cells_y);
@@ -131,7 +133,7 @@ fn dark_border(codes: &[[u8; 3]], width: usize, height: usize) -> Vec<bool> {
 }
 
 impl Cells {
-    fn new(codes: &[[u8; 3]], width: usize, height: usize, cell: usize) -> Self {
+    fn new(codes: &[[u8; 3]], width: usize, height: usize, cell: usize, border: &[bool]) -> Self {
         let table = decode_table();
         let luminance = |c: [u8; 3]| {
             0.2126 * table[usize::from(c[0])]
@@ -184,6 +186,19 @@ impl Cells {
                 sum / n
             })
             .collect();
+        let surround = (0..n_cells)
+            .map(|i| {
+                let (x0, y0) = ((i % cells_x) * cell, (i / cells_x) * cell);
+                let (mut n, mut dark) = (0, 0);
+                for y in y0..(y0 + cell).min(height) {
+                    for x in x0..(x0 + cell).min(width) {
+                        n += 1;
+                        dark += usize::from(border[y * width + x]);
+                    }
+                }
+                2 * dark > n
+            })
+            .collect();
         let mut sorted = mean_luminance.clone();
         let index = ((sorted.len() as f32 * 0.95) as usize).min(sorted.len() - 1);
         let (_, reference, _) = sorted.select_nth_unstable_by(index, f32::total_cmp);
@@ -194,6 +209,7 @@ impl Cells {
             luminance: mean_luminance,
             texture,
             reference: *reference,
+            surround,
         }
     }
 }
@@ -214,7 +230,7 @@ fn ground_cells(cells: &Cells) -> Vec<bool> {
             let dark = l < DARK_CELL_FRACTION * cells.reference && saturation(c) < 0.45;
             let rough =
                 cells.texture[i] > ROUGH_TEXTURE && l < ROUGH_MAX_LUMINANCE * cells.reference;
-            looks_like_vegetation(c) || dark || rough
+            !cells.surround[i] && (looks_like_vegetation(c) || dark || rough)
         })
         .collect();
     (0..cells_x * cells_y)
@@ -247,7 +263,12 @@ fn column_horizons(cells: &Cells, ground: &[bool]) -> Vec<usize> {
     (0..cells_x)
         .map(|cx| {
             let is_ground = |cy: usize| ground[cy * cells_x + cx];
-            let first_sky = (0..cells_y).find(|&cy| !is_ground(cy)).unwrap_or(0);
+            // A column without sky or cloud is the surround of a fisheye or a tree trunk at the
+            // edge: its pixels are other by their own darkness or colour, and it has no horizon
+            // to spread to its neighbours.
+            let Some(first_sky) = (0..cells_y).find(|&cy| !is_ground(cy)) else {
+                return cells_y;
+            };
             for cy in (0..cells_y).rev() {
                 ground_below[cy] = ground_below[cy + 1] + usize::from(is_ground(cy));
                 run[cy] = if is_ground(cy) { run[cy + 1] + 1 } else { 0 };

@@ -19,13 +19,15 @@
 //!
 //! 1. Other (if [`MaskConfig::find_ground`]), in cells of [`MaskConfig::model_cell`] pixels.
 //!    The dark region reaching the frame's border (a fisheye's surround, a silhouette) is
-//!    other. A cell is ground-like when it has a vegetation colour (green above blue, red not
-//!    far above green, not bright), is dark (below 4 % of the 95th-percentile cell luminance)
-//!    without a deep-blue zenith's saturation, or is rough (its pixels 6 codes from their
-//!    neighbours' mean on average) and not bright; a cell counts when half of the 7 x 3 cells
-//!    around it do. In each column the horizon is the top of the highest band of such cells with
-//!    ground below it (a ground-like foot, or a quarter of the rest), or else the highest cell
-//!    below which 60 % of the column is ground-like. A running median over 7 columns and a
+//!    other. A cell outside that region is ground-like when it has a vegetation colour (green
+//!    above blue, red not far above green, not bright), is dark (below 4 % of the
+//!    95th-percentile cell luminance) without a deep-blue zenith's saturation, or is rough (its
+//!    pixels 6 codes from their neighbours' mean on average) and not bright; a cell counts when
+//!    half of the 7 x 3 cells around it do. (The surround of a fisheye is no ground: a mast
+//!    reaching into the frame above it would otherwise start a band.) In each column the
+//!    horizon is the top of the highest band of such cells with ground below it (a ground-like
+//!    foot, or a quarter of the rest), or else the highest cell below which 60 % of the column
+//!    is ground-like; a column of ground only has none. A running median over 7 columns and a
 //!    closing that fills deep notches narrower than a sixth of the width (a boat, the sun's
 //!    reflection) smooth the horizon, and it is placed to the pixel within two cells by the best
 //!    split of each column into sky-like and ground-like colours. Everything below it, every
