@@ -53,8 +53,8 @@
 //!    [`MaskConfig::noise_sigmas`] and the floor [`MaskConfig::min_threshold`] (so that
 //!    noise-free synthetic photos work). Within 2.5 `sigma` a pixel is sky; between the two it
 //!    is sky while its 3 x 3 mean keeps the sky's colour (sky saturation above the threshold, or
-//!    no more than 15 % of the model's lost, or 4 robust standard deviations of the sky's own
-//!    saturation). A departing pixel is cloud when its chroma is at most the model's plus
+//!    no more than 10 % of the model's lost, or 4 robust standard deviations of the sky's own
+//!    saturation about the model). A departing pixel is cloud when its chroma is at most the model's plus
 //!    [`MaskConfig::chroma_margin`] and it has no vegetation colour (clouds lie between white,
 //!    grey or black and the sky's colour); else it is other (a kite, a bird).
 //! 5. Clean-up: cloud specks smaller than [`MaskConfig::min_cloud_pixels`] become sky; sky holes

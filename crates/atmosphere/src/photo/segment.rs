@@ -37,10 +37,13 @@ const TIGHT_SIGMAS: f32 = 2.5;
 const TRUSTED_LOSS_SIGMAS: f32 = 1.0;
 /// ... and untrusted sky when it has lost no more than this fraction of the model's saturation
 /// ...
-const SATURATION_LOSS: f32 = 0.15;
+const SATURATION_LOSS: f32 = 0.10;
 /// ... or this many of those standard deviations, whichever is more; beyond that it is cloud
 /// when its colour looks like cloud.
 const LOSS_NOISE_SIGMAS: f32 = 4.0;
+/// A cloud component is sky again when its least sky-coloured tenth has lost no more than this
+/// fraction of the bordering sky's saturation (see [`keep_sky_coloured`]).
+const COMPONENT_SATURATION_LOSS: f32 = 0.15;
 /// The saturation noise is measured on every this many pixels along both axes.
 const NOISE_SAMPLE_STEP: usize = 3;
 /// Fraction of a model cell's pixels that must be sky for the cell to count as known sky.
@@ -888,7 +891,7 @@ pub(crate) fn segment(
 
 /// Gives back to the sky every cloud component (8-connected) that has kept the colour of the
 /// sky around it: even its least sky-coloured tenth (of the pixels' 3 x 3 means, so that noise
-/// does not count) keeps `1 - SATURATION_LOSS` of the median sky saturation of the sky pixels
+/// does not count) keeps `1 - COMPONENT_SATURATION_LOSS` of the median sky saturation of the sky pixels
 /// bordering it. Cloud turns the sky toward white, grey or black, at least in its core; a
 /// region that only departs from a sky model extrapolated too far (the flat sky below a
 /// horizon's kink) does not.
@@ -932,7 +935,8 @@ fn keep_sky_coloured(photo: &Photo, classes: &mut [PixelClass], colour: &SkyColo
         .map(|(inside, border)| {
             let tenth = inside.len() / 10;
             let (_, least, _) = inside.select_nth_unstable_by(tenth, f32::total_cmp);
-            !border.is_empty() && *least >= (1.0 - SATURATION_LOSS) * median(border).max(0.0)
+            !border.is_empty()
+                && *least >= (1.0 - COMPONENT_SATURATION_LOSS) * median(border).max(0.0)
         })
         .collect();
     for (class, &label) in classes.iter_mut().zip(&labels) {
