@@ -9,6 +9,10 @@
 //!   noisy JPEG photos (mode `jpeg`), 2 % and 2 degrees of sun direction for the cases whose
 //!   scene hides the sun (mode `nosun`). `--only MODE` runs the cases of one mode; `--compare auto|pixels|
 //!   histograms` sets how each estimate compares the render with the photo (default auto).
+//! - `mask-score --data DIR [--part tune|holdout|all] [--max-size N] [--only SET] [--dump DIR]`:
+//!   score the automatic cloud mask against hand-made ground truth (see `mask_score.rs`).
+
+mod mask_score;
 
 mod probe_job;
 #[cfg(test)]
@@ -77,6 +81,7 @@ fn main() -> anyhow::Result<()> {
             only: value("--only"),
             sub_pixels: value("--sub-pixels").map(|v| v.parse()).transpose()?,
         }),
+        Some("mask-score") => mask_score::run(&args[1..]),
         Some("bench") => bench(flag("--quick"), value("--only").as_deref()),
         Some("bench-one") => bench_one(
             args.get(1).map(String::as_str).unwrap_or_default(),
@@ -125,6 +130,9 @@ fn main() -> anyhow::Result<()> {
                 "       cargo xtask validate [--quick] [--set tuning|held-out|all] [--only TEXT] [--sub-pixels K]"
             );
             eprintln!("       cargo xtask bench [--quick] [--only TEXT]");
+            eprintln!(
+                "       cargo xtask mask-score --data DIR [--part tune|holdout|all] [--max-size N] [--only SET] [--dump DIR]"
+            );
             bail!("unknown task")
         }
     }
