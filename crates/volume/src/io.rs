@@ -10,7 +10,7 @@ use crate::{DensityGrid, VolumeError, npy, vdb, vol};
 const READ_EXTENSIONS: &str = ".npy, .vol, .vdb";
 
 /// The extensions [`write_volume`] understands, as its errors list them.
-const WRITE_EXTENSIONS: &str = ".npy, .vol";
+const WRITE_EXTENSIONS: &str = ".npy, .vol, .vdb";
 
 /// Reads a volume, choosing the format by the extension, case-insensitively: `.npy` (NumPy, see
 /// [`npy::read_npy`]), `.vol` (Mitsuba, see [`vol::read_vol`]) or `.vdb` (OpenVDB, see
@@ -31,7 +31,8 @@ pub fn read_volume(path: &Path, grid_name: Option<&str>) -> Result<DensityGrid, 
 }
 
 /// Writes a volume, choosing the format by the extension, case-insensitively: `.npy` (see
-/// [`npy::write_npy`]) or `.vol` (see [`vol::write_vol`]). The file is replaced atomically: the
+/// [`npy::write_npy`]), `.vol` (see [`vol::write_vol`]) or `.vdb` (see [`vdb::write_vdb`]: one
+/// float grid named `density`). The file is replaced atomically: the
 /// data goes to a temporary file beside it, which is then renamed over it.
 ///
 /// # Errors
@@ -41,6 +42,7 @@ pub fn write_volume(path: &Path, grid: &DensityGrid) -> Result<(), VolumeError> 
     match extension(path).as_deref() {
         Some("npy") => npy::write_npy(path, grid),
         Some("vol") => vol::write_vol(path, grid),
+        Some("vdb") => vdb::write_vdb(path, grid, "density"),
         other => Err(unsupported_extension(path, other, WRITE_EXTENSIONS)),
     }
 }

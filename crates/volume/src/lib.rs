@@ -4,7 +4,7 @@
 //! non-negative densities (the paper's rho) with an origin and a per-axis voxel size. Around it:
 //! [`Occupancy`], a coarse grid of per-block maxima that lets a ray skip empty space exactly;
 //! readers and writers for NumPy `.npy`, Mitsuba `.vol` and OpenVDB `.vdb` files ([`read_volume`]
-//! picks by extension); and seeded generators of clouds, [`procedural::cumulus`] and a broken
+//! and [`write_volume`] pick by extension); and seeded generators of clouds, [`procedural::cumulus`] and a broken
 //! stratocumulus layer, [`procedural::stratocumulus`].
 //!
 //! It is not a renderer and knows nothing of cameras, light or parameters.

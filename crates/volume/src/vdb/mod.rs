@@ -1,5 +1,7 @@
 //! Reading OpenVDB `.vdb` files: a scalar grid as a [`DensityGrid`] ([`read_vdb`],
-//! [`parse_vdb`]) and a listing of a file's grids ([`list_grids`]).
+//! [`parse_vdb`]) and a listing of a file's grids ([`list_grids`]); and writing a grid as one
+//! ([`write_vdb`], [`encode_vdb`]: one float grid, fog volume, active mask and zip, read back
+//! by OpenVDB 10 and by [`read_vdb`] to the bit).
 //!
 //! The reader is written from OpenVDB's file format (files of format version 222 and later,
 //! OpenVDB 3.0 onwards), not bound to the C++ library. It reads:
@@ -59,6 +61,7 @@ mod bytes;
 mod codec;
 mod header;
 mod tree;
+mod write;
 
 use std::path::Path;
 
@@ -68,6 +71,7 @@ use crate::{DensityGrid, MAX_VOXELS, VolumeError};
 use bytes::{Cursor, ParseError, ParseResult};
 use header::{Descriptor, GridMetadata, IndexToWorld};
 use tree::{Topology, TreeReader, TreeType, ValueKind, entry_position, set_bits};
+pub use write::{encode_vdb, write_vdb};
 
 /// The most voxels a grid read from OpenVDB may densify into (2^27: 512 MiB of f32). A few
 /// damaged bytes can mark whole 128^3 tiles active, so the active count alone cannot bound the

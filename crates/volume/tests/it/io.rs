@@ -52,10 +52,8 @@ fn unknown_or_missing_extensions_name_the_supported_ones() {
         &error,
         &["clouds/cloud", "no extension", ".npy, .vol, .vdb"],
     );
-    let error = write_volume(Path::new("clouds/cloud.vdb"), &grid()).unwrap_err();
-    assert_mentions(&error, &["clouds/cloud.vdb", "'.vdb'", ".npy, .vol"]);
     let error = write_volume(Path::new("clouds/cloud.txt"), &grid()).unwrap_err();
-    assert_mentions(&error, &["'.txt'"]);
+    assert_mentions(&error, &["clouds/cloud.txt", "'.txt'", ".npy, .vol, .vdb"]);
 }
 
 #[test]

@@ -7,6 +7,7 @@ mod npy;
 mod occupancy;
 mod procedural;
 mod vdb;
+mod vdb_write;
 mod vol;
 
 use std::path::{Path, PathBuf};
