@@ -38,9 +38,15 @@ const LOG2: [u32; 3] = [5, 4, 3];
 /// active values follow.
 const NO_MASK_OR_INACTIVE_VALS: u8 = 0;
 
-/// Writes `grid` as an OpenVDB file holding one float grid named `grid_name` (see the
-/// [module docs](self)). The file is replaced atomically: written beside `path` and renamed
-/// over it.
+/// Writes `grid` as an OpenVDB file holding one float grid named `grid_name`: what OpenVDB 10
+/// writes for a `FloatGrid` (file version 224, `Tree_float_5_4_3`, class `fog volume`, background
+/// 0, active-mask and zip compression), whose active voxels are the grid's non-zero voxels.
+///
+/// Voxel `(i, j, k)` is index coordinate `(i, j, k)`; OpenVDB puts a voxel's centre at its index
+/// coordinate, so the transform is `world = h * index + origin + h / 2` (uniform or per-axis
+/// scale and a translation), and the voxel centres land where the grid has them. Read back with
+/// [`super::read_vdb`], the grid comes back trimmed to its non-zero voxels, every value to the
+/// bit. The file is replaced atomically: written beside `path` and renamed over it.
 ///
 /// # Errors
 /// [`VolumeError::Format`] for an empty name or a grid wider than OpenVDB's 32-bit index
