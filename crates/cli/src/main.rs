@@ -93,6 +93,33 @@ enum Command {
         #[arg(long, default_value_t = RenderConfig::default().step, value_parser = positive_step)]
         step: f64,
     },
+    /// Model a cumulus volume from a photo's cloud: writes cloud.vdb, scene.json (for
+    /// `estimate`), mask.png, preview.png and model.json into the folder.
+    Model {
+        /// The photo (PNG or JPEG).
+        #[arg(long)]
+        photo: PathBuf,
+        /// A cloud mask (white = cloud) to use instead of the automatic one.
+        #[arg(long)]
+        mask: Option<PathBuf>,
+        /// The camera's vertical field of view in degrees (default: from the photo's EXIF
+        /// focal length, else 50).
+        #[arg(long, value_parser = fov_degrees)]
+        fov_deg: Option<f64>,
+        /// Longest side of the working image the cloud is modelled at.
+        #[arg(long, default_value_t = cloudfit_model::ModelConfig::default().max_size, value_parser = at_least(16))]
+        max_size: usize,
+        /// The cloud's longer side, in voxels.
+        #[arg(long, default_value_t = cloudfit_model::ModelConfig::default().resolution)]
+        resolution: usize,
+        /// Model a cloud that touches the frame's edge as the frame cuts it (instead of
+        /// refusing it).
+        #[arg(long)]
+        allow_cut: bool,
+        /// The folder to write the scene into.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Print a volume's dimensions, bounds and density statistics.
     Info {
         /// The volume (.npy, .vol or .vdb).
@@ -152,6 +179,19 @@ fn positive_step(text: &str) -> Result<f64, String> {
     Ok(value)
 }
 
+/// A parser of a field of view: a finite number of degrees strictly between 0 and 180.
+fn fov_degrees(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
+    if !(value > 0.0 && value < 180.0) {
+        return Err(format!(
+            "must lie strictly between 0 and 180 degrees, got {value}"
+        ));
+    }
+    Ok(value)
+}
+
 /// A parser of whole numbers no smaller than `min`, for clap.
 fn at_least(min: usize) -> impl Fn(&str) -> Result<usize, String> + Clone {
     move |text: &str| {
@@ -162,6 +202,16 @@ fn at_least(min: usize) -> impl Fn(&str) -> Result<usize, String> + Clone {
             return Err(format!("must be at least {min}, got {value}"));
         }
         Ok(value)
+    }
+}
+
+/// Where the field of view came from, for the summary line.
+fn fov_source_text(source: &cloudfit_model::FovSource) -> String {
+    match source {
+        cloudfit_model::FovSource::Given => "given".into(),
+        cloudfit_model::FovSource::Exif35mm(f) => format!("EXIF: {f:.0} mm equivalent"),
+        cloudfit_model::FovSource::ExifFocalPlane(f) => format!("EXIF: {f:.1} mm focal length"),
+        cloudfit_model::FovSource::Default => "default: no EXIF focal length".into(),
     }
 }
 
@@ -323,6 +373,54 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let (w, h, cloud) = cloudfit_estimate::run_render(&job)?;
             println!("wrote {} ({w}x{h}, {cloud} cloud pixels)", out.display());
+        }
+        Command::Model {
+            photo,
+            mask,
+            fov_deg,
+            max_size,
+            resolution,
+            allow_cut,
+            out,
+        } => {
+            let job = cloudfit_model::ModelJob {
+                photo,
+                mask,
+                fov_y_deg: fov_deg,
+                out_dir: out.clone(),
+                config: cloudfit_model::ModelConfig {
+                    max_size,
+                    resolution,
+                    allow_cut,
+                    ..cloudfit_model::ModelConfig::default()
+                },
+            };
+            let scene = cloudfit_model::run_model(&job)?;
+            let [nx, ny, nz] = scene.dims;
+            let t = &scene.timings;
+            println!(
+                "modelled {nx} x {ny} x {nz} voxels ({} with cloud) at {}x{}, field of view {:.2} deg ({}); footprint IoU {:.3}; {:.2} s",
+                scene.cloud_voxels,
+                scene.working_size.0,
+                scene.working_size.1,
+                scene.fov_y_deg,
+                fov_source_text(&scene.fov_source),
+                scene.footprint_iou,
+                t.mask
+                    + t.sky
+                    + t.shape
+                    + t.voxels
+                    + t.check
+                    + scene.preview_seconds
+                    + scene.write_seconds
+            );
+            println!(
+                "scene in {}; estimate with: cloudfit estimate --scene {} --photo {} --mask {} --out DIR",
+                out.display(),
+                scene.scene_path.display(),
+                job.photo.display(),
+                scene.mask_path.display()
+            );
         }
         Command::Info { volume, grid } => {
             let data = cloudfit_volume::read_volume(&volume, grid.as_deref())?;
