@@ -9,7 +9,11 @@
 //!   noisy JPEG photos (mode `jpeg`), 2 % and 2 degrees of sun direction for the cases whose
 //!   scene hides the sun (mode `nosun`). `--only MODE` runs the cases of one mode; `--compare auto|pixels|
 //!   histograms` sets how each estimate compares the render with the photo (default auto).
+//! - `model-check [--only TEXT] [--no-big]`: model the volume from photos (synthetic ones of known
+//!   volumes, the shared real ones, a 12-megapixel one), estimate on it with the sun hidden, and
+//!   print the render's error, eq. 5, the sun's error and the time (see `model_check.rs`).
 
+mod model_check;
 mod probe_job;
 mod validate;
 
@@ -75,6 +79,10 @@ fn main() -> anyhow::Result<()> {
             only: value("--only"),
             sub_pixels: value("--sub-pixels").map(|v| v.parse()).transpose()?,
         }),
+        Some("model-check") => model_check::run(&model_check::Options {
+            only: value("--only"),
+            no_big: flag("--no-big"),
+        }),
         Some("bench") => bench(flag("--quick"), value("--only").as_deref()),
         Some("bench-one") => bench_one(
             args.get(1).map(String::as_str).unwrap_or_default(),
@@ -123,6 +131,7 @@ fn main() -> anyhow::Result<()> {
                 "       cargo xtask validate [--quick] [--set tuning|held-out|all] [--only TEXT] [--sub-pixels K]"
             );
             eprintln!("       cargo xtask bench [--quick] [--only TEXT]");
+            eprintln!("       cargo xtask model-check [--only TEXT] [--no-big]");
             bail!("unknown task")
         }
     }

@@ -10,8 +10,8 @@
 //! eq. 5 at the estimate at least the truth's; pixel by pixel every parameter within 1 % and
 //! the median error under 0.3 %; the paper's algorithm is reported, not bounded.
 
-mod cases;
-mod photo;
+pub(crate) mod cases;
+pub(crate) mod photo;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
