@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use cloudfit_estimate::{
-    Comparison, DEFAULT_MAX_SIZE, EstimateJob, Phase, PrecomputeConfig, Progress, RenderJob,
+    Comparison, DEFAULT_MAX_SIZE, EstimateJob, Phase, PrecomputeConfig, Progress, Range, RenderJob,
     SearchConfig,
 };
 use cloudfit_integrator::RenderConfig;
@@ -67,6 +67,19 @@ enum Command {
         /// Longest side of the working image (larger photos are estimated at this size).
         #[arg(long, default_value_t = DEFAULT_MAX_SIZE)]
         max_size: usize,
+        /// The extinction's range, MIN,MAX (default 0,1): it scales with the volume's voxel
+        /// size and density_scale.
+        #[arg(long, value_parser = range_arg)]
+        extinction_range: Option<Range>,
+        /// The albedo's range, MIN,MAX (default 0,1).
+        #[arg(long, value_parser = range_arg)]
+        albedo_range: Option<Range>,
+        /// The ambient term's range, MIN,MAX (default 0,1).
+        #[arg(long, value_parser = range_arg)]
+        ambient_range: Option<Range>,
+        /// Each channel's air extinction's range, MIN,MAX (default 0,2).
+        #[arg(long, value_parser = range_arg)]
+        air_range: Option<Range>,
         /// The folder to write the results into.
         #[arg(long)]
         out: PathBuf,
@@ -192,6 +205,25 @@ fn fov_degrees(text: &str) -> Result<f64, String> {
     Ok(value)
 }
 
+/// A parser of a range `MIN,MAX`: two finite numbers, `0 <= MIN <= MAX`.
+fn range_arg(text: &str) -> Result<Range, String> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let [min, max] = parts[..] else {
+        return Err(format!("{text:?} is not MIN,MAX"));
+    };
+    let number = |s: &str| -> Result<f64, String> {
+        s.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("{s:?} is not a finite number"))
+    };
+    let (min, max) = (number(min)?, number(max)?);
+    if !(0.0 <= min && min <= max) {
+        return Err(format!("{text:?}: needs 0 <= MIN <= MAX"));
+    }
+    Ok(Range::new(min, max))
+}
+
 /// A parser of whole numbers no smaller than `min`, for clap.
 fn at_least(min: usize) -> impl Fn(&str) -> Result<usize, String> + Clone {
     move |text: &str| {
@@ -290,6 +322,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             estimate_sun,
             compare,
             max_size,
+            extinction_range,
+            albedo_range,
+            ambient_range,
+            air_range,
             out,
         } => {
             let mut search = if paper {
@@ -304,6 +340,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 search.generations = generations;
             }
             search.estimate_sun = estimate_sun;
+            search.range_overrides = cloudfit_estimate::RangeOverrides {
+                extinction: extinction_range,
+                albedo: albedo_range,
+                ambient: ambient_range,
+                air_extinction: air_range,
+            };
             match compare {
                 CompareArg::Auto => {}
                 CompareArg::Pixels => search.comparison = Comparison::Pixels,
@@ -329,6 +371,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 p.air_extinction[1],
                 p.air_extinction[2]
             );
+            for pinned in &report.pinned {
+                eprintln!(
+                    "warning: {} ended at {} ({}, a bound of its range): {}",
+                    pinned.parameter, pinned.value, pinned.bound, pinned.advice
+                );
+            }
             if let Some(sun) = &report.sun {
                 println!(
                     "sun direction [{:.4}, {:.4}, {:.4}] (azimuth {:.2} deg, elevation {:.2} deg), estimated in {:.2} s",

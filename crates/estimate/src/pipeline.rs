@@ -94,6 +94,11 @@ pub struct EstimateReport {
     pub timings: Timings,
     /// The search settings, seed included.
     pub settings: SearchConfig,
+    /// What the photo made of them.
+    pub photo_facts: crate::PhotoFacts,
+    /// The parameters that ended within one step of the search's grid of a bound of their
+    /// range, with what to change.
+    pub pinned: Vec<Pinned>,
     /// Photo size, working size.
     pub photo_size: [usize; 2],
     /// The size the search compared at.
@@ -119,7 +124,7 @@ pub struct EstimateReport {
     /// working size.
     pub mask_overlap: f64,
     /// The smaller of the fractions of the photo's and the render's cloud pixels that lie
-    /// within [`ALIGNED_WITHIN_PIXELS`] of the other's (what [`crate::Comparison::Auto`]
+    /// within [`crate::ALIGNED_WITHIN_PIXELS`] of the other's (what [`crate::Comparison::Auto`]
     /// decides by: the photo shows the volume's own cloud from at least
     /// [`crate::PIXEL_MATCH_OVERLAP`] on).
     pub mask_alignment: f64,
@@ -137,13 +142,15 @@ pub(crate) fn decode(codes: &[[u8; 3]]) -> Vec<[f32; 3]> {
 /// The photo's cloud mask and, when asked for, the sky behind it.
 type MaskAndSky = (Vec<bool>, Option<Vec<[f32; 3]>>);
 
-/// The photo's cloud mask (given or automatic) and the sky behind it, at the photo's size.
+/// The photo's cloud mask (given or automatic) and the sky behind it, at the photo's size; with
+/// `sun` (the unit vector toward it, when known) the sky's model has a glow around it.
 pub(crate) fn photo_mask_and_sky(
     photo: &Photo,
     photo_path: &Path,
     given_mask: Option<Vec<bool>>,
     need_sky: bool,
     scene: &Scene,
+    sun: Option<DVec3>,
 ) -> Result<MaskAndSky, EstimateError> {
     let (w, h) = (photo.width, photo.height);
     let photo_error = |source| EstimateError::Photo {
@@ -190,7 +197,18 @@ pub(crate) fn photo_mask_and_sky(
         let directions: Vec<[f32; 3]> = (0..w * h)
             .map(|p| camera.ray_direction(p % w, p / w).as_vec3().to_array())
             .collect();
-        match fill_sky_along(&linear, w, h, &fill_region, &directions) {
+        let filled = match sun {
+            Some(sun) => cloudfit_atmosphere::photo::fill_sky_around_sun(
+                &linear,
+                w,
+                h,
+                &fill_region,
+                &directions,
+                sun.as_vec3().to_array(),
+            ),
+            None => fill_sky_along(&linear, w, h, &fill_region, &directions),
+        };
+        match filled {
             Ok(sky) => Some(sky),
             // An overcast photo shows no sky: what lies behind the cloud is the cloud deck
             // itself, so take its median colour as a constant sky.
@@ -249,6 +267,8 @@ pub fn run_estimate(
         distinct_extinctions: result.distinct_extinctions,
         timings: Timings::default(),
         settings: setup.config.clone(),
+        photo_facts: setup.facts,
+        pinned: pinned_parameters(&result.params, &setup.config),
         photo_size: [inputs.photo.width, inputs.photo.height],
         working_size: [inputs.work_photo.width, inputs.work_photo.height],
         photo_cloud_pixels: inputs.work_mask.iter().filter(|&&m| m).count(),
@@ -337,6 +357,93 @@ fn final_render<'a>(
     Ok((Some(stage), image))
 }
 
+/// A parameter that ended at a bound of its range: the estimate there says only that the best
+/// lies at or past the bound.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Pinned {
+    /// The parameter's name, as `params.json` writes it.
+    pub parameter: &'static str,
+    /// Its estimate.
+    pub value: f64,
+    /// The bound it ended at.
+    pub bound: f64,
+    /// What to change.
+    pub advice: &'static str,
+}
+
+/// The parameters of `params` that lie within one step of the search's grid (a 255th of the
+/// range for the genes, a 20th for the air, the paper's 0.1 of 0..2) of a bound.
+pub fn pinned_parameters(params: &Params, config: &SearchConfig) -> Vec<Pinned> {
+    let ranges = &config.ranges;
+    let checks = [
+        ("extinction", params.extinction, ranges.extinction, 255.0),
+        ("albedo", params.albedo, ranges.albedo, 255.0),
+        ("ambient", params.ambient, ranges.ambient, 255.0),
+        (
+            "air_extinction[0]",
+            params.air_extinction[0],
+            ranges.air_extinction,
+            20.0,
+        ),
+        (
+            "air_extinction[1]",
+            params.air_extinction[1],
+            ranges.air_extinction,
+            20.0,
+        ),
+        (
+            "air_extinction[2]",
+            params.air_extinction[2],
+            ranges.air_extinction,
+            20.0,
+        ),
+    ];
+    let mut pinned = Vec::new();
+    for (parameter, value, range, steps) in checks {
+        let step = (range.max - range.min) / steps;
+        if step.is_nan() || step <= 0.0 {
+            continue;
+        }
+        let (bound, at_max) = if value - range.min < step {
+            (range.min, false)
+        } else if range.max - value < step {
+            (range.max, true)
+        } else {
+            continue;
+        };
+        pinned.push(Pinned {
+            parameter,
+            value,
+            bound,
+            advice: pin_advice(parameter, at_max),
+        });
+    }
+    pinned
+}
+
+/// What to change when `parameter` ends at its range's maximum (`at_max`) or minimum.
+fn pin_advice(parameter: &str, at_max: bool) -> &'static str {
+    match (parameter, at_max) {
+        ("extinction", true) => {
+            "raise the extinction range's maximum, or the scene's density_scale (the extinction is per unit density and length)"
+        }
+        ("extinction", false) => {
+            "lower the extinction range's minimum or the scene's density_scale; a cloud this thin may also mean the mask holds sky"
+        }
+        ("ambient", false) => {
+            "the photo's cloud is darker than the render's with no ambient light: check that the mask holds only cloud (not ground or shadowed terrain) and the sun's colour"
+        }
+        (_, false) if parameter.starts_with("air") => {
+            "no haze fits: check the sky behind the cloud (sky.png) and the atmosphere distance, or lower the air range's minimum"
+        }
+        (_, true) if parameter.starts_with("air") => {
+            "raise the air range's maximum, or the atmosphere distance; check that the mask holds cloud and not haze"
+        }
+        (_, true) => "raise the range's maximum, or check the mask and the sun's colour",
+        (_, false) => "lower the range's minimum, or check the mask and the sun's colour",
+    }
+}
+
 /// Puts the sun search's progress before the pixel fit's in `result`'s history, as
 /// similarities of their pixel residuals, the fit's seconds counted from the sun search's start.
 pub(crate) fn prepend_sun_history(result: &mut SearchResult, sun: Option<&crate::SunEstimate>) {
@@ -349,8 +456,9 @@ pub(crate) fn prepend_sun_history(result: &mut SearchResult, sun: Option<&crate:
         .map(|(i, &(seconds, rms))| crate::HistoryEntry {
             seconds,
             generation: i,
-            best: 1.0 / (1.0 + 255.0 * rms),
+            best: f64::NAN,
             mean: f64::NAN,
+            own: 1.0 / (1.0 + 255.0 * rms),
             phase: crate::Phase::Sun,
         })
         .collect();
@@ -494,13 +602,15 @@ struct Curve {
 
 /// The curves in the order the phases run, one line each.
 #[rustfmt::skip]
-const CURVES: [Curve; 6] = [
-    Curve { phase: crate::Phase::Sun, value: |e| e.best, label: "sun search: 1 / (1 + 255 RMS)", color: [200, 140, 20], measure: Measure::PixelRms },
-    Curve { phase: crate::Phase::PixelFit, value: |e| e.best, label: "pixel fit: 1 / (1 + 255 RMS)", color: [130, 40, 160], measure: Measure::PixelRms },
-    Curve { phase: crate::Phase::Genetic, value: |e| e.best, label: "genetic search: best (eq. 5)", color: [200, 40, 40], measure: Measure::Eq5 },
-    Curve { phase: crate::Phase::Genetic, value: |e| e.mean, label: "genetic search: mean (eq. 5)", color: [40, 90, 200], measure: Measure::Eq5 },
-    Curve { phase: crate::Phase::Refinement, value: |e| e.best, label: "refinement: 1 / (1 + EMD)", color: [30, 150, 60], measure: Measure::Emd },
-    Curve { phase: crate::Phase::Polish, value: |e| e.best, label: "polish: best (eq. 5)", color: [230, 120, 0], measure: Measure::Eq5 },
+const CURVES: [Curve; 8] = [
+    Curve { phase: crate::Phase::PixelFit, value: |e| e.best, label: "pixel fit", color: [130, 40, 160], measure: Measure::Eq5 },
+    Curve { phase: crate::Phase::Genetic, value: |e| e.best, label: "genetic search: best", color: [200, 40, 40], measure: Measure::Eq5 },
+    Curve { phase: crate::Phase::Genetic, value: |e| e.mean, label: "genetic search: mean", color: [40, 90, 200], measure: Measure::Eq5 },
+    Curve { phase: crate::Phase::Refinement, value: |e| e.best, label: "refinement", color: [30, 150, 60], measure: Measure::Eq5 },
+    Curve { phase: crate::Phase::Polish, value: |e| e.best, label: "polish", color: [230, 120, 0], measure: Measure::Eq5 },
+    Curve { phase: crate::Phase::Sun, value: |e| e.own, label: "sun search", color: [200, 140, 20], measure: Measure::PixelRms },
+    Curve { phase: crate::Phase::PixelFit, value: |e| e.own, label: "pixel fit", color: [130, 40, 160], measure: Measure::PixelRms },
+    Curve { phase: crate::Phase::Refinement, value: |e| e.own, label: "refinement", color: [30, 150, 60], measure: Measure::Emd },
 ];
 
 /// A curve's `(seconds, value)` points in history order. Where the seconds go back (the
@@ -768,7 +878,14 @@ pub fn run_render(job: &RenderJob) -> Result<(usize, usize, usize), EstimateErro
                         }
                         None => None,
                     };
-                    let (_, sky) = photo_mask_and_sky(&photo, photo_path, given, true, &scene)?;
+                    let (_, sky) = photo_mask_and_sky(
+                        &photo,
+                        photo_path,
+                        given,
+                        true,
+                        &scene,
+                        Some(sun_direction),
+                    )?;
                     let radiance = sky.unwrap_or_default();
                     (
                         w,

@@ -7,7 +7,7 @@ use std::time::Instant;
 use cloudfit_atmosphere::Sky;
 use cloudfit_integrator::{Params, RenderConfig, Setup, render};
 use cloudfit_lightpath::{Medium, SunDepth, SunDepthConfig};
-use cloudfit_scene::{CameraSpec, Photo, SceneFile, SkySpec, SunSpec, VolumeSpec};
+use cloudfit_scene::{CameraSpec, Photo, RangesSpec, SceneFile, SkySpec, SunSpec, VolumeSpec};
 use cloudfit_volume::Occupancy;
 use glam::DVec3;
 use serde::Serialize;
@@ -192,6 +192,7 @@ fn scene_file(cloud: &ModelledCloud, out_dir: &Path) -> SceneFile {
         },
         sky: SkySpec::Photo,
         atmosphere_distance: 1.0,
+        ranges: RangesSpec::default(),
     }
 }
 

@@ -8,7 +8,8 @@
 //! mask eroded and dilated by 2 pixels, by histograms and pixel by pixel, and once by the
 //! paper's algorithm with the true mask. Bounds: by histograms every parameter within 2 % and
 //! eq. 5 at the estimate at least the truth's; pixel by pixel every parameter within 1 % and
-//! the median error under 0.3 %; the paper's algorithm is reported, not bounded.
+//! the median error under 0.3 %; where the sky is read from the photo (a sky outside the scene's
+//! models), 5 % and 2 %; the paper's algorithm is reported, not bounded.
 
 pub(crate) mod cases;
 pub(crate) mod photo;
@@ -30,6 +31,10 @@ use photo::{CaseFiles, CasePhoto};
 const HISTOGRAM_BOUND: f64 = 0.02;
 /// Largest relative error of any parameter pixel by pixel.
 const PIXEL_BOUND: f64 = 0.01;
+/// The bounds when the sky is read from the photo (a sky outside the scene's models): the sky
+/// behind a translucent cloud is not seen, only filled in, and a cloud nearly the sky's colour
+/// turns the fill's error into the air's.
+const PHOTO_SKY_BOUNDS: (f64, f64) = (0.05, 0.02);
 /// Largest median, over the pixel rows, of their worst relative error.
 const PIXEL_MEDIAN_BOUND: f64 = 0.003;
 
@@ -78,6 +83,8 @@ struct Row {
     similarity: f64,
     truth_similarity: f64,
     seconds: f64,
+    /// The sky was read from the photo.
+    photo_sky: bool,
 }
 
 /// Runs the validation and prints its table; fails when a bound is broken.
@@ -116,9 +123,10 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         let photo = photo::case_photo(&case, &grid, &root.join("cache"))?;
         let dir = root.join("cases").join(&case.name);
         let files = photo::write_inputs(&case, &grid, &photo, &dir.join("input"))?;
-        let disagreement = render_disagreement(&case, &photo, &files, &dir)?;
+        let (disagreement, k) =
+            render_disagreement(&case, &photo, &files, &dir, options.sub_pixels)?;
         println!(
-            "{:<5} reference photo {}; cloudfit's render at the truth differs from it by {:.2e} relative RMS over the cloud",
+            "{:<5} reference photo {}; cloudfit's render at the truth ({k}x{k} rays a pixel) differs from it by {:.2e} relative RMS over the cloud",
             case.name,
             if photo.render_seconds > 0.0 {
                 format!("rendered in {:.0} s", photo.render_seconds)
@@ -197,6 +205,7 @@ fn well_exposed(case: &Case, grid: &cloudfit_volume::DensityGrid) -> anyhow::Res
         },
         sky: cloudfit_scene::SkySpec::Constant([0.0; 3]),
         atmosphere_distance: case.air_distance,
+        ranges: Default::default(),
     };
     let sky = match &case.sky {
         cases::SkyKind::Constant(c) => cloudfit_atmosphere::Sky::Constant(*c),
@@ -270,15 +279,16 @@ fn row_label(case: &Case, mask: &str, method: Method) -> String {
 }
 
 /// The relative RMS difference, over the true mask's pixels and the channels, between the
-/// reference photo's radiance and cloudfit's full-quality render at the truth (one ray a
-/// pixel, through its centre).
+/// reference photo's radiance and cloudfit's full-quality render at the truth, as the estimate
+/// renders it (its sub-pixel rays, or `sub_pixels` a side); and that number of rays a side.
 fn render_disagreement(
     case: &Case,
     photo: &CasePhoto,
     files: &CaseFiles,
     dir: &Path,
-) -> anyhow::Result<f64> {
-    let job = EstimateJob {
+    sub_pixels: Option<usize>,
+) -> anyhow::Result<(f64, usize)> {
+    let mut job = EstimateJob {
         scene: files.scene.clone(),
         photo: files.photo.clone(),
         mask: Some(files.masks[0].clone()),
@@ -290,6 +300,7 @@ fn render_disagreement(
         precompute: PrecomputeConfig::default(),
         max_size: DEFAULT_MAX_SIZE,
     };
+    job.search.tuning.sub_pixels = sub_pixels;
     let inputs = EstimateInputs::load(&job)?;
     let setup = EstimateSetup::new(&job, &inputs, &mut |_| {})?;
     let image = setup.render(&case.truth)?;
@@ -308,7 +319,10 @@ fn render_disagreement(
             }
         }
     }
-    Ok((squares / count.max(1) as f64).sqrt())
+    Ok((
+        (squares / count.max(1) as f64).sqrt(),
+        setup.facts.sub_pixels,
+    ))
 }
 
 /// Every row of one case.
@@ -342,10 +356,10 @@ fn case_rows(
                 ..SearchConfig::default_with_seed(case.seed)
             },
         };
-        let search = SearchConfig {
-            sub_pixels: options.sub_pixels,
-            ..search
-        };
+        let mut search = search;
+        if options.sub_pixels.is_some() {
+            search.tuning.sub_pixels = options.sub_pixels;
+        }
         let job = EstimateJob {
             scene: files.scene.clone(),
             photo: files.photo.clone(),
@@ -377,6 +391,7 @@ fn case_rows(
             similarity,
             truth_similarity,
             seconds,
+            photo_sky: matches!(case.sky, cases::SkyKind::FromPhoto { .. }),
         });
     }
     Ok(rows)
@@ -435,13 +450,19 @@ fn check(rows: &[Row]) -> Vec<String> {
     let mut failures = Vec::new();
     for row in rows {
         let name = format!("{} {} {}", row.case, row.mask, row.method.label());
+        let (histogram_bound, pixel_bound) = if row.photo_sky {
+            PHOTO_SKY_BOUNDS
+        } else {
+            (HISTOGRAM_BOUND, PIXEL_BOUND)
+        };
         match row.method {
             Method::Histograms => {
-                if row.worst > HISTOGRAM_BOUND {
+                if row.worst > histogram_bound {
                     failures.push(format!(
-                        "{name}: {} off by {:.3} % (bound 2 %)",
+                        "{name}: {} off by {:.3} % (bound {} %)",
                         row.worst_param,
-                        100.0 * row.worst
+                        100.0 * row.worst,
+                        100.0 * histogram_bound
                     ));
                 }
                 if row.similarity < row.truth_similarity {
@@ -451,10 +472,11 @@ fn check(rows: &[Row]) -> Vec<String> {
                     ));
                 }
             }
-            Method::Pixels if row.worst > PIXEL_BOUND => failures.push(format!(
-                "{name}: {} off by {:.3} % (bound 1 %)",
+            Method::Pixels if row.worst > pixel_bound => failures.push(format!(
+                "{name}: {} off by {:.3} % (bound {} %)",
                 row.worst_param,
-                100.0 * row.worst
+                100.0 * row.worst,
+                100.0 * pixel_bound
             )),
             _ => {}
         }

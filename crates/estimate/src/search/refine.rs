@@ -46,7 +46,7 @@ pub(super) fn choose_starts(
     let grid_step = problem.grid_step();
     let mut starts = vec![best];
     for (candidate, _) in evaluated.iter() {
-        if starts.len() >= config.refine_starts.max(1) {
+        if starts.len() >= config.tuning.refine_starts.max(1) {
             break;
         }
         let c = candidate.to_array();
@@ -61,9 +61,19 @@ pub(super) fn choose_starts(
     starts
 }
 
-/// One refinement step of a start, for the history: seconds since the search began,
-/// evaluations into the start, distance.
-type StepRecord = (f64, usize, f64);
+/// One refinement step: evaluations into the start, and the closest point so far (its
+/// distance, genes and air extinctions).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Step {
+    pub evaluations: usize,
+    pub distance: f64,
+    pub genes: Genes,
+    pub air: [f64; 3],
+}
+
+/// One refinement step of a start, for the history: seconds since the search began, and the
+/// step.
+type StepRecord = (f64, Step);
 
 /// Refines every start (the first on this thread, which shows the progress of all, the others
 /// side by side on scoped threads) and keeps the closest; the history gets every step, in the
@@ -79,7 +89,7 @@ pub(super) fn run(
     progress: &mut dyn FnMut(&Progress),
 ) -> RefinementOutcome {
     let config = problem.config;
-    let total_steps = config.refine_evaluations * problem.rounds() * starts.len();
+    let total_steps = config.tuning.refine_evaluations * problem.rounds() * starts.len();
     let steps_done = AtomicUsize::new(0);
     // The smallest distance so far, as the bits of a non-negative f64 (ordered alike).
     let best_bits = AtomicU64::new(f64::INFINITY.to_bits());
@@ -94,24 +104,22 @@ pub(super) fn run(
                 let (steps_done, best_bits) = (&steps_done, &best_bits);
                 scope.spawn(move || {
                     // Each start compares its own visible pixels, when it chooses them.
-                    let own_panels = config
+                    let own_panels = problem
+                        .facts
                         .visibility_threshold
-                        .map(|_| PanelCache::new(config.evaluator.interpolate_extinction));
+                        .map(|_| PanelCache::new(config.tuning.evaluator.interpolate_extinction));
                     let panels = own_panels.as_ref().unwrap_or(full_panels);
-                    let mut cache =
-                        TermCache::new(PixelEvaluator::new(problem.samples, config.evaluator));
+                    let mut cache = TermCache::new(PixelEvaluator::new(
+                        problem.samples,
+                        config.tuning.evaluator,
+                    ));
                     let mut steps = Vec::new();
-                    let refined = refine_start(
-                        problem,
-                        refined,
-                        &mut cache,
-                        panels,
-                        &mut |step, distance| {
-                            steps.push((problem.start.elapsed().as_secs_f64(), step, distance));
+                    let refined =
+                        refine_start(problem, refined, &mut cache, panels, &mut |step: Step| {
+                            steps.push((problem.start.elapsed().as_secs_f64(), step));
                             steps_done.fetch_add(1, Ordering::Relaxed);
-                            best_bits.fetch_min(distance.to_bits(), Ordering::Relaxed);
-                        },
-                    );
+                            best_bits.fetch_min(step.distance.to_bits(), Ordering::Relaxed);
+                        });
                     (refined, steps)
                 })
             })
@@ -123,12 +131,11 @@ pub(super) fn run(
                 refined,
                 full_cache,
                 full_panels,
-                &mut |step, distance| {
-                    steps.push((problem.start.elapsed().as_secs_f64(), step, distance));
+                &mut |step: Step| {
+                    steps.push((problem.start.elapsed().as_secs_f64(), step));
                     let done = steps_done.fetch_add(1, Ordering::Relaxed) + 1;
-                    let best = best_bits
-                        .fetch_min(distance.to_bits(), Ordering::Relaxed)
-                        .min(distance.to_bits());
+                    let bits = step.distance.to_bits();
+                    let best = best_bits.fetch_min(bits, Ordering::Relaxed).min(bits);
                     progress(&Progress {
                         phase: Phase::Refinement,
                         step: done,
@@ -146,18 +153,24 @@ pub(super) fn run(
             }
         }
     });
-    // In the order of the starts: the same history and winner as one after the other.
+    // In the order of the starts: the same history and winner as one after the other, eq. 5
+    // at the closest point so far beside its distance.
     let mut winner: Option<Refined> = None;
-    let mut best_distance = f64::INFINITY;
+    let mut closest: Option<Step> = None;
     let mut spent = 0usize;
+    let mut eq5 = Eq5Memo::new(problem, full_panels);
     for (refined, steps) in outcomes {
-        for (seconds, step, distance) in steps {
-            best_distance = best_distance.min(distance);
+        for (seconds, step) in steps {
+            if closest.is_none_or(|c| step.distance < c.distance) {
+                closest = Some(step);
+            }
+            let closest = closest.unwrap_or(step);
             history.push(HistoryEntry {
                 seconds,
-                generation: generations + spent + step,
-                best: emd_similarity(best_distance),
+                generation: generations + spent + step.evaluations,
+                best: eq5.at(closest.genes, closest.air),
                 mean: f64::NAN,
+                own: emd_similarity(closest.distance),
                 phase: Phase::Refinement,
             });
         }
@@ -184,10 +197,10 @@ fn refine_start(
     mut refined: Refined,
     full_cache: &mut TermCache<'_>,
     panels: &PanelCache,
-    report: &mut dyn FnMut(usize, f64),
+    report: &mut dyn FnMut(Step),
 ) -> Refined {
     for _ in 0..problem.rounds() {
-        let candidates = problem.config.visibility_threshold.map(|threshold| {
+        let candidates = problem.facts.visibility_threshold.map(|threshold| {
             let terms = full_cache.get(refined.genes.extinction);
             visible_pixels(
                 problem,
@@ -203,7 +216,12 @@ fn refine_start(
             refined.genes,
             candidates.as_deref(),
             panels,
-            &mut |step, distance| report(before + step, distance),
+            &mut |step: Step| {
+                report(Step {
+                    evaluations: before + step.evaluations,
+                    ..step
+                })
+            },
         );
         refined.evaluations += before;
     }
@@ -218,29 +236,31 @@ fn nelder_mead(
     start: Genes,
     candidates: Option<&[u32]>,
     panels: &PanelCache,
-    on_step: &mut dyn FnMut(usize, f64),
+    on_step: &mut dyn FnMut(Step),
 ) -> Refined {
     let config = problem.config;
     let subset = match candidates {
-        Some(c) => Some(match stratified_subset(c.len(), config.refine_pixels) {
-            Some(picked) => picked.iter().map(|&i| c[i as usize]).collect(),
-            None => c.to_vec(),
-        }),
-        None => stratified_subset(problem.samples.len(), config.refine_pixels),
+        Some(c) => Some(
+            match stratified_subset(c.len(), config.tuning.refine_pixels) {
+                Some(picked) => picked.iter().map(|&i| c[i as usize]).collect(),
+                None => c.to_vec(),
+            },
+        ),
+        None => stratified_subset(problem.samples.len(), config.tuning.refine_pixels),
     };
     let mut objective = crate::transport::TransportObjective::new(
         &problem.photo.over(subset.as_deref()),
         sky_of(problem.sky_per_cloud_pixel, subset.as_deref()),
         problem.sun_color,
         problem.air_distance,
-        config.air.max,
+        config.air_search().max,
     );
-    objective.fit_sky_level = config.fit_sky_level;
-    objective.air_scan_pixels = config.refine_air_scan_pixels;
-    objective.air_narrowing = config.refine_air_narrowing;
+    objective.fit_sky_level = problem.facts.fit_sky_level;
+    objective.air_scan_pixels = config.tuning.refine_air_scan_pixels;
+    objective.air_narrowing = config.tuning.refine_air_narrowing;
     let evaluator = match &subset {
-        Some(s) => PixelEvaluator::with_subset(problem.samples, s, config.evaluator),
-        None => PixelEvaluator::new(problem.samples, config.evaluator),
+        Some(s) => PixelEvaluator::with_subset(problem.samples, s, config.tuning.evaluator),
+        None => PixelEvaluator::new(problem.samples, config.tuning.evaluator),
     };
     let ranges = problem.ranges();
     let to_params = |x: &[f64; 3]| -> [f64; 3] {
@@ -249,16 +269,24 @@ fn nelder_mead(
     let evaluations = std::cell::Cell::new(0usize);
     panels.cover(&subset);
     let mut cache: HashMap<[u64; 3], (f64, [f64; 3])> = HashMap::new();
+    // The closest point evaluated so far (the simplex's best vertex), for the history.
+    let closest = std::cell::Cell::new((f64::INFINITY, start, [0.0; 3]));
     let mut f = |x: &[f64; 3]| -> (f64, [f64; 3]) {
         let p = to_params(x);
         let key = p.map(f64::to_bits);
-        if let Some(&hit) = cache.get(&key) {
-            return hit;
+        let result = match cache.get(&key) {
+            Some(&hit) => hit,
+            None => {
+                evaluations.set(evaluations.get() + 1);
+                let terms = panels.terms(&evaluator, p[0]);
+                let result = objective.evaluate(&terms, p[1], p[2]);
+                cache.insert(key, result);
+                result
+            }
+        };
+        if result.0 < closest.get().0 {
+            closest.set((result.0, Genes::from_array(p), result.1));
         }
-        evaluations.set(evaluations.get() + 1);
-        let terms = panels.terms(&evaluator, p[0]);
-        let result = objective.evaluate(&terms, p[1], p[2]);
-        cache.insert(key, result);
         result
     };
     let start = start.to_array();
@@ -292,13 +320,19 @@ fn nelder_mead(
             &mut simplex,
             &mut |x| f(x).0,
             &clamp01,
-            config.refine_tolerance,
-            &mut |_, best| {
-                if evaluations.get() >= config.refine_evaluations {
+            config.tuning.refine_tolerance,
+            &mut |_, _| {
+                if evaluations.get() >= config.tuning.refine_evaluations {
                     return false;
                 }
                 iteration += 1;
-                on_step(iteration, best);
+                let (distance, genes, air) = closest.get();
+                on_step(Step {
+                    evaluations: iteration,
+                    distance,
+                    genes,
+                    air,
+                });
                 true
             },
         );
@@ -306,7 +340,7 @@ fn nelder_mead(
         if simplex[0].1 <= best_point.1 {
             best_point = simplex[0];
         }
-        if (!improved && restart > 0) || evaluations.get() >= config.refine_evaluations {
+        if (!improved && restart > 0) || evaluations.get() >= config.tuning.refine_evaluations {
             break;
         }
     }
@@ -350,4 +384,49 @@ fn visible_pixels(
         })
         .map(|i| i as u32)
         .collect()
+}
+
+/// Eq. 5 over every compared pixel at points the history names, each computed once.
+struct Eq5Memo<'p> {
+    objective: crate::Objective,
+    evaluator: PixelEvaluator<'p>,
+    panels: &'p PanelCache,
+    known: HashMap<[u64; 6], f64>,
+}
+
+impl<'p> Eq5Memo<'p> {
+    fn new(problem: &'p Problem<'_>, panels: &'p PanelCache) -> Self {
+        let config = problem.config;
+        Self {
+            objective: super::objective_for(
+                problem,
+                None,
+                config.air_search(),
+                crate::Metric::Similarity,
+            ),
+            evaluator: PixelEvaluator::new(problem.samples, config.tuning.evaluator),
+            panels,
+            known: HashMap::new(),
+        }
+    }
+
+    /// Eq. 5 at `genes` with the air extinctions `air`.
+    fn at(&mut self, genes: Genes, air: [f64; 3]) -> f64 {
+        let g = genes.to_array();
+        let key = [g[0], g[1], g[2], air[0], air[1], air[2]].map(f64::to_bits);
+        if let Some(&known) = self.known.get(&key) {
+            return known;
+        }
+        self.panels.cover(&None);
+        let terms = self.panels.terms(&self.evaluator, genes.extinction);
+        let similarity = (0..3)
+            .map(|c| {
+                self.objective
+                    .channel_similarity_at(&terms, genes.albedo, genes.ambient, c, air[c])
+            })
+            .sum::<f64>()
+            / 3.0;
+        self.known.insert(key, similarity);
+        similarity
+    }
 }
