@@ -47,7 +47,7 @@
 //! 5. **Placement.** The camera sits at the origin looking along +z, +y up, with the photo's
 //!    field of view; the cloud's mid-plane lies at the distance where one voxel (one world unit)
 //!    spans the working pixels that make the cloud's longer side [`ModelConfig::resolution`]
-//!    voxels long. Every voxel takes the density of the pixel it projects onto, so the volume's
+//!    voxels long (a voxel spans at least one pixel). Every voxel takes the density of the pixel it projects onto, so the volume's
 //!    projection is the mask, pixel for pixel ([`ModelledScene::footprint_iou`] measures it).
 //!
 //! All of it takes a fraction of a second at the working size; it needs no sun direction.
@@ -107,7 +107,8 @@ pub struct ModelConfig {
     /// Longest side, in pixels, of the working image the cloud is modelled at (larger photos
     /// are reduced to it, as the estimate reduces them). Default 800; at least 16.
     pub max_size: usize,
-    /// The cloud's bounding box's longer side, in voxels. Default 160; 8 to 1024.
+    /// The cloud's bounding box's longer side, in voxels (at most its length in working
+    /// pixels: a voxel spans at least one pixel). Default 160; 8 to 1024.
     pub resolution: usize,
     /// Model a cloud that touches the frame's edge as the frame cuts it, instead of refusing
     /// it. Default false.

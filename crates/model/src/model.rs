@@ -327,7 +327,8 @@ fn check_edges(
     })
 }
 
-/// Working pixels per voxel: the cloud's bounding box's longer side spans `resolution` voxels.
+/// Working pixels per voxel: the cloud's bounding box's longer side spans `resolution` voxels,
+/// but a voxel spans at least one pixel (finer than the photo's pixels the shape has no detail).
 fn pixels_per_voxel(mask: &[bool], width: usize, resolution: usize) -> f64 {
     let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
     for (p, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
@@ -335,7 +336,7 @@ fn pixels_per_voxel(mask: &[bool], width: usize, resolution: usize) -> f64 {
         (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
     }
     let longer = (x1 - x0 + 1).max(y1 - y0 + 1) as f64;
-    longer / resolution as f64
+    (longer / resolution as f64).max(1.0)
 }
 
 /// Intersection over union of the pixels whose ray meets `grid` (seen by `camera`) and `mask`.
