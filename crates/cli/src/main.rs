@@ -34,9 +34,11 @@ enum Command {
     },
     /// Estimate extinction, albedo, ambient and air extinction from a photo.
     Estimate {
-        /// The scene file (scene.json).
+        /// The scene file (scene.json). Without one, the volume is first modelled from the
+        /// photo's cloud (as `cloudfit model` does, into the output folder) and the sun's
+        /// direction is estimated with the rest.
         #[arg(long)]
-        scene: PathBuf,
+        scene: Option<PathBuf>,
         /// The photo (PNG or JPEG); its size is the image size.
         #[arg(long)]
         photo: PathBuf,
@@ -107,7 +109,7 @@ enum Command {
         step: f64,
     },
     /// Model a cumulus volume from a photo's cloud: writes cloud.vdb, scene.json (for
-    /// `estimate`), mask.png, preview.png and model.json into the folder.
+    /// `estimate`), cloud-mask.png, preview.png and model.json into the folder.
     Model {
         /// The photo (PNG or JPEG).
         #[arg(long)]
@@ -247,6 +249,36 @@ fn fov_source_text(source: &cloudfit_model::FovSource) -> String {
     }
 }
 
+/// Models the volume of `photo`'s cloud into `out` for an estimate without a scene: the
+/// modelled scene and its mask, which the estimate then reads.
+fn model_for_estimate(
+    photo: &std::path::Path,
+    mask: Option<PathBuf>,
+    max_size: usize,
+    out: &std::path::Path,
+) -> anyhow::Result<(PathBuf, Option<PathBuf>)> {
+    let job = cloudfit_model::ModelJob {
+        photo: photo.to_path_buf(),
+        mask,
+        fov_y_deg: None,
+        out_dir: out.to_path_buf(),
+        config: cloudfit_model::ModelConfig {
+            max_size: max_size.max(16),
+            ..cloudfit_model::ModelConfig::default()
+        },
+    };
+    let scene = cloudfit_model::run_model(&job)?;
+    let [nx, ny, nz] = scene.dims;
+    eprintln!(
+        "modelled the cloud: {nx} x {ny} x {nz} voxels, field of view {:.2} deg ({}), footprint IoU {:.3}; scene in {}",
+        scene.fov_y_deg,
+        fov_source_text(&scene.fov_source),
+        scene.footprint_iou,
+        scene.scene_path.display()
+    );
+    Ok((scene.scene_path, Some(scene.mask_path)))
+}
+
 fn progress_reporter() -> impl FnMut(&Progress) {
     let bar = std::io::stderr().is_terminal().then(|| {
         let bar = indicatif::ProgressBar::new(0);
@@ -351,6 +383,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 CompareArg::Pixels => search.comparison = Comparison::Pixels,
                 CompareArg::Histograms => search.comparison = Comparison::Histograms,
             }
+            let (scene, mask) = match scene {
+                Some(scene) => (scene, mask),
+                None => model_for_estimate(&photo, mask, max_size, &out)?,
+            };
             let job = EstimateJob {
                 scene,
                 photo,

@@ -20,8 +20,9 @@ use crate::{ModelConfig, ModelError};
 pub const VOLUME_FILE: &str = "cloud.vdb";
 /// The scene file's name.
 pub const SCENE_FILE: &str = "scene.json";
-/// The mask's file name (white = cloud, at the photo's size).
-pub const MASK_FILE: &str = "mask.png";
+/// The mask's file name (white = cloud, at the photo's size): not the estimate's `mask.png`,
+/// so that the estimate can write its outputs into the scene's own folder.
+pub const MASK_FILE: &str = "cloud-mask.png";
 /// The preview render's file name.
 pub const PREVIEW_FILE: &str = "preview.png";
 /// The report's file name.
@@ -55,7 +56,7 @@ pub struct ModelledScene {
     pub scene_path: PathBuf,
     /// `cloud.vdb`: one float grid named `density`, with its voxel transform.
     pub volume_path: PathBuf,
-    /// `mask.png`: the cloud mask the volume was built on, at the photo's size (give it to the
+    /// `cloud-mask.png`: the cloud mask the volume was built on, at the photo's size (give it to the
     /// estimate as its mask, so that it compares the same pixels).
     pub mask_path: PathBuf,
     /// `preview.png`: the modelled cloud rendered at the working size with default parameters,

@@ -78,8 +78,8 @@ fn model_writes_a_scene_folder_that_leaves_the_sun_to_be_estimated() {
     assert_eq!(
         entries(&out),
         [
+            "cloud-mask.png",
             "cloud.vdb",
-            "mask.png",
             "model.json",
             "preview.png",
             "scene.json"
@@ -138,5 +138,84 @@ fn model_refuses_bad_photos_and_writes_nothing() {
     let cut = dir.join("cut.png");
     write_photo(&cut, &photo(puff(15.0, 60.0)));
     run(&cut, None, &["cut.png", "left edge", "--allow-cut"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn estimate_without_a_scene_models_first_and_finds_the_sun_then_render_relights() {
+    let dir = temp_dir("photo-only");
+    let photo_path = dir.join("photo.png");
+    write_photo(&photo_path, &photo(puff(80.0, 60.0)));
+    let out = dir.join("out");
+    let run = cloudfit(&[
+        "estimate",
+        "--photo",
+        photo_path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(stderr.contains("modelled the cloud"), "{stderr}");
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(stdout.contains("sun direction"), "{stdout}");
+    let names = entries(&out);
+    for name in [
+        "scene.json",
+        "cloud.vdb",
+        "params.json",
+        "render.png",
+        "report.json",
+    ] {
+        assert!(
+            names.iter().any(|n| n == name),
+            "{name} missing from {names:?}"
+        );
+    }
+    let (params, sun) = cloudfit_scene::load_params(&out.join("params.json")).unwrap();
+    assert!(sun.is_some(), "params.json carries the estimated sun");
+    // The scene and the parameters (with the photo, whose sky is the scene's) render the cloud
+    // again, and relight it with another sun.
+    let relit_params = out.join("params-relit.json");
+    let other_sun = glam::DVec3::new(-0.8, 0.45, -0.4).normalize();
+    cloudfit_scene::write_params(&relit_params, &params, Some(other_sun)).unwrap();
+    for (params, name) in [
+        (out.join("params.json"), "again.png"),
+        (relit_params, "relit.png"),
+    ] {
+        let image = out.join(name);
+        let render = cloudfit(&[
+            "render",
+            "--scene",
+            out.join("scene.json").to_str().unwrap(),
+            "--params",
+            params.to_str().unwrap(),
+            "--photo",
+            photo_path.to_str().unwrap(),
+            "--out",
+            image.to_str().unwrap(),
+        ]);
+        assert!(
+            render.status.success(),
+            "{}",
+            String::from_utf8_lossy(&render.stderr)
+        );
+    }
+    // The render again is the estimate's (to a code: the estimate's final render may come
+    // from its view samples); the relit one differs from it.
+    let codes = |name: &str| crate::image_codes(&out.join(name));
+    let differing =
+        |a: &[u8], b: &[u8]| a.iter().zip(b).filter(|(x, y)| x.abs_diff(**y) > 1).count();
+    let render = codes("render.png");
+    let again = differing(&codes("again.png"), &render);
+    assert!(
+        again * 1000 <= render.len(),
+        "{again} codes differ by more than 1"
+    );
+    let relit = differing(&codes("relit.png"), &render);
+    assert!(
+        relit * 20 > render.len() / 10,
+        "only {relit} codes changed with the sun"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
