@@ -149,29 +149,14 @@ pub(crate) fn model_cloud(
     let started = Instant::now();
     let camera = ModelCamera::looking_along_z(fov_y_deg);
     let view = camera.camera(w, h)?;
-    let linear: Vec<[f32; 3]> = work.codes.iter().map(|c| c.map(srgb_decode)).collect();
     let margin = if other.is_some() {
         AUTO_SKY_MARGIN
     } else {
         GIVEN_SKY_MARGIN
     };
+    let linear: Vec<[f32; 3]> = work.codes.iter().map(|c| c.map(srgb_decode)).collect();
     let other = other.unwrap_or_else(|| vec![false; w * h]);
-    let mut fill = dilated(&mask, w, h, margin);
-    for (f, &o) in fill.iter_mut().zip(&other) {
-        *f |= o;
-    }
-    let directions: Vec<[f32; 3]> = (0..w * h)
-        .map(|p| view.ray_direction(p % w, p / w).as_vec3().to_array())
-        .collect();
-    let sky = fill_sky_along(&linear, w, h, &fill, &directions).map_err(|e| match e {
-        PhotoError::NoSky { .. } => ModelError::NoSky {
-            photo: names.photo.clone(),
-        },
-        source => ModelError::Photo {
-            photo: names.photo.clone(),
-            source,
-        },
-    })?;
+    let sky = sky_behind(&linear, &view, &mask, &other, margin, names)?;
     timings.sky = started.elapsed().as_secs_f64();
 
     let started = Instant::now();
@@ -217,6 +202,35 @@ pub(crate) fn model_cloud(
         thickness_scale: voxels.thickness_scale,
         footprint_iou,
         timings,
+    })
+}
+
+/// The sky behind every working pixel: filled in from the clear sky beyond the `mask` grown by
+/// `margin` pixels (and beyond the `other` pixels, which are no sky), along the rays of `view`.
+fn sky_behind(
+    linear: &[[f32; 3]],
+    view: &Camera,
+    mask: &[bool],
+    other: &[bool],
+    margin: usize,
+    names: &Names,
+) -> Result<Vec<[f32; 3]>, ModelError> {
+    let (w, h) = (view.width(), view.height());
+    let mut fill = dilated(mask, w, h, margin);
+    for (f, &o) in fill.iter_mut().zip(other) {
+        *f |= o;
+    }
+    let directions: Vec<[f32; 3]> = (0..w * h)
+        .map(|p| view.ray_direction(p % w, p / w).as_vec3().to_array())
+        .collect();
+    fill_sky_along(linear, w, h, &fill, &directions).map_err(|e| match e {
+        PhotoError::NoSky { .. } => ModelError::NoSky {
+            photo: names.photo.clone(),
+        },
+        source => ModelError::Photo {
+            photo: names.photo.clone(),
+            source,
+        },
     })
 }
 

@@ -28,6 +28,15 @@ pub const PREVIEW_FILE: &str = "preview.png";
 /// The report's file name.
 pub const REPORT_FILE: &str = "model.json";
 
+/// Every file of a scene folder, in the order they are put in place.
+const OUTPUT_FILES: [&str; 5] = [
+    VOLUME_FILE,
+    SCENE_FILE,
+    MASK_FILE,
+    PREVIEW_FILE,
+    REPORT_FILE,
+];
+
 /// The sun of the preview: from behind the camera, a little to its left and 30 degrees up.
 const PREVIEW_SUN: [f64; 3] = [0.25, 0.55, -0.8];
 
@@ -277,25 +286,7 @@ fn write_folder(
         preview_seconds,
         write_seconds: 0.0,
     };
-    // A folder in a file's place would stop a rename half-way: refuse it before writing.
-    for name in [
-        VOLUME_FILE,
-        SCENE_FILE,
-        MASK_FILE,
-        PREVIEW_FILE,
-        REPORT_FILE,
-    ] {
-        let target = out_dir.join(name);
-        if target.is_dir() {
-            return Err(ModelError::Io {
-                path: target,
-                source: std::io::Error::new(
-                    std::io::ErrorKind::IsADirectory,
-                    "a folder is in the way of the output file",
-                ),
-            });
-        }
-    }
+    refuse_folders_in_the_way(out_dir)?;
     let created = !out_dir.exists();
     let io = |path: &Path| {
         let path = path.to_path_buf();
@@ -317,13 +308,7 @@ fn write_folder(
         cloudfit_scene::write_png_linear(&staging.join(PREVIEW_FILE), w, h, &preview_pixels)?;
         report.write_seconds = started.elapsed().as_secs_f64();
         cloudfit_scene::write_json(&staging.join(REPORT_FILE), &report)?;
-        for name in [
-            VOLUME_FILE,
-            SCENE_FILE,
-            MASK_FILE,
-            PREVIEW_FILE,
-            REPORT_FILE,
-        ] {
+        for name in OUTPUT_FILES {
             let target = out_dir.join(name);
             std::fs::rename(staging.join(name), &target).map_err(io(&target))?;
         }
@@ -335,4 +320,21 @@ fn write_folder(
         let _ = std::fs::remove_dir(out_dir);
     }
     result.map(|()| report)
+}
+
+/// Refuses a folder in the place of an output file: it would stop the renames half-way.
+fn refuse_folders_in_the_way(out_dir: &Path) -> Result<(), ModelError> {
+    for name in OUTPUT_FILES {
+        let target = out_dir.join(name);
+        if target.is_dir() {
+            return Err(ModelError::Io {
+                path: target,
+                source: std::io::Error::new(
+                    std::io::ErrorKind::IsADirectory,
+                    "a folder is in the way of the output file",
+                ),
+            });
+        }
+    }
+    Ok(())
 }

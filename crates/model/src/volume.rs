@@ -95,7 +95,6 @@ pub(crate) fn voxelise(
     pixels_per_voxel: f64,
     core_density: f64,
 ) -> Result<Voxelised, ModelError> {
-    let w = shape.width;
     let mid_plane = projection.mid_plane(pixels_per_voxel);
     let deepest = shape.thickness.iter().copied().fold(0.0f32, f32::max);
     let half_depth = f64::from(deepest) / pixels_per_voxel / 2.0;
@@ -109,34 +108,7 @@ pub(crate) fn voxelise(
         mid_plane - half_depth - MARGIN_VOXELS,
         mid_plane + half_depth + MARGIN_VOXELS,
     );
-    // The silhouette's pixel box, as tangents, swept over the cloud's depth.
-    let (mut x_lo, mut x_hi, mut y_lo, mut y_hi) = (usize::MAX, 0, usize::MAX, 0);
-    for (p, &t) in shape.thickness.iter().enumerate() {
-        if t > 0.0 {
-            x_lo = x_lo.min(p % w);
-            x_hi = x_hi.max(p % w);
-            y_lo = y_lo.min(p / w);
-            y_hi = y_hi.max(p / w);
-        }
-    }
-    if x_lo == usize::MAX {
-        return Err(ModelError::Config(
-            "the cloud has no pixels to model".into(),
-        ));
-    }
-    let (u_left, v_top) = projection.tangent_of(x_lo as f64 - 0.5, y_lo as f64 - 0.5);
-    let (u_right, v_bottom) = projection.tangent_of(x_hi as f64 + 0.5, y_hi as f64 + 0.5);
-    let mut lo = DVec3::splat(f64::INFINITY);
-    let mut hi = DVec3::splat(f64::NEG_INFINITY);
-    for z in [near, far] {
-        for (u, v) in [(u_left, v_top), (u_right, v_bottom)] {
-            let p = DVec3::new(-u * z, v * z, z);
-            lo = lo.min(p);
-            hi = hi.max(p);
-        }
-    }
-    let lo = (lo - MARGIN_VOXELS).floor();
-    let hi = (hi + MARGIN_VOXELS).ceil();
+    let (lo, hi) = grid_bounds(shape, projection, near, far)?;
     let dims = (hi - lo).to_array().map(|e| e.max(1.0) as usize);
     let count = dims.iter().try_fold(1usize, |acc, &n| acc.checked_mul(n));
     if count.is_none_or(|n| n > MAX_MODEL_VOXELS) {
@@ -182,6 +154,44 @@ pub(crate) fn voxelise(
         mid_plane,
         thickness_scale,
     })
+}
+
+/// The grid's corners (whole world units): the silhouette's pixel box, as tangents, swept from
+/// `near` to `far` along +z, with a margin.
+fn grid_bounds(
+    shape: &Shape,
+    projection: &Projection,
+    near: f64,
+    far: f64,
+) -> Result<(DVec3, DVec3), ModelError> {
+    let w = shape.width;
+    // The silhouette's pixel box, as tangents, swept over the cloud's depth.
+    let (mut x_lo, mut x_hi, mut y_lo, mut y_hi) = (usize::MAX, 0, usize::MAX, 0);
+    for (p, &t) in shape.thickness.iter().enumerate() {
+        if t > 0.0 {
+            x_lo = x_lo.min(p % w);
+            x_hi = x_hi.max(p % w);
+            y_lo = y_lo.min(p / w);
+            y_hi = y_hi.max(p / w);
+        }
+    }
+    if x_lo == usize::MAX {
+        return Err(ModelError::Config(
+            "the cloud has no pixels to model".into(),
+        ));
+    }
+    let (u_left, v_top) = projection.tangent_of(x_lo as f64 - 0.5, y_lo as f64 - 0.5);
+    let (u_right, v_bottom) = projection.tangent_of(x_hi as f64 + 0.5, y_hi as f64 + 0.5);
+    let mut lo = DVec3::splat(f64::INFINITY);
+    let mut hi = DVec3::splat(f64::NEG_INFINITY);
+    for z in [near, far] {
+        for (u, v) in [(u_left, v_top), (u_right, v_bottom)] {
+            let p = DVec3::new(-u * z, v * z, z);
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+    }
+    Ok(((lo - MARGIN_VOXELS).floor(), (hi + MARGIN_VOXELS).ceil()))
 }
 
 /// What a voxel's density depends on besides its pixel.
