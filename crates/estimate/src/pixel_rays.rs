@@ -193,7 +193,7 @@ impl<'a> PixelEvaluator<'a> {
 
 /// How many sub-pixel rays a side a pixel needs: as many as the voxels one pixel spans at the
 /// cloud, doubled (two rays a voxel resolve the trilinear density's detail), from
-/// [`MIN_SUPERSAMPLING`] (the cloud's silhouette crosses pixels however coarse its detail) to
+/// `MIN_SUPERSAMPLING` (3: the cloud's silhouette crosses pixels however coarse its detail) to
 /// [`MAX_SUPERSAMPLING`].
 pub fn supersampling(camera: &Camera, grid: &DensityGrid, fov_y_deg: f64) -> usize {
     let Some(bounds) = grid.nonempty_bounds() else {

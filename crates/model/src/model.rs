@@ -71,7 +71,7 @@ impl ModelCamera {
     }
 }
 
-/// Seconds spent in each step of [`model_cloud`].
+/// Seconds spent in each step of the modelling ([`crate::model_scene`]).
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct ModelTimings {
     /// Resizing the photo to the working size and finding (or scaling) the mask.
