@@ -10,7 +10,7 @@
 //! - The shared real photos with cumulus (`kde_Kite_2560x1600.jpg`, `humus_Meadow_negz.jpg`,
 //!   beside the repository): the same figures but the sun's error (there is no truth).
 //! - The time of model plus estimate for a 12-megapixel photo (the Kite photo upscaled to
-//!   4000 x 3000 in a temporary JPEG).
+//!   4000 x 3000 in a temporary JPEG), not relit.
 //!
 //! Everything is written under `target/model-check/<case>/`: `photo.png` (or the photo's own
 //! file), `model/` (the modelled scene), `estimate/` (the estimate's outputs), `relit-*.png`
@@ -93,7 +93,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             eprintln!("note: {} is absent; skipping {name}", path.display());
             continue;
         }
-        rows.push(photo_row(name, &path, fov, &root.join(name))?);
+        rows.push(photo_row(name, &path, fov, &root.join(name), true)?);
         print_row(rows.last().context("a row")?);
     }
     if !options.no_big && wanted("photo-12mp") {
@@ -101,7 +101,8 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         if source.is_file() {
             let dir = root.join("photo-12mp");
             let big = upscaled_jpeg(&source, 4000, 3000, &dir)?;
-            rows.push(photo_row("photo-12mp", &big, None, &dir)?);
+            // Timed only: relighting 12 MP twice would take longer than the model and the estimate.
+            rows.push(photo_row("photo-12mp", &big, None, &dir, false)?);
             print_row(rows.last().context("a row")?);
         }
     }
@@ -206,16 +207,24 @@ fn synthetic_row(case: &Case, dir: &Path, cache: &Path) -> anyhow::Result<Row> {
     Ok(row)
 }
 
-/// Models, estimates and relights one photo without truth.
-fn photo_row(name: &str, photo: &Path, fov: Option<f64>, dir: &Path) -> anyhow::Result<Row> {
+/// Models, estimates and (with `relit`) relights one photo without truth.
+fn photo_row(
+    name: &str,
+    photo: &Path,
+    fov: Option<f64>,
+    dir: &Path,
+    relit: bool,
+) -> anyhow::Result<Row> {
     std::fs::create_dir_all(dir)?;
     let (scene, model_seconds) = model(photo, fov, dir)?;
     let (report, estimate_seconds) = estimate(photo, &scene, dir)?;
     let mut row = measure(name.into(), photo, &scene, &report, dir)?;
     row.model_seconds = model_seconds;
     row.estimate_seconds = estimate_seconds;
-    for (label, sun) in RELIGHT_SUNS {
-        relight(&scene, &report, photo, sun, label, dir)?;
+    if relit {
+        for (label, sun) in RELIGHT_SUNS {
+            relight(&scene, &report, photo, sun, label, dir)?;
+        }
     }
     Ok(row)
 }
