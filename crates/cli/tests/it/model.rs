@@ -138,6 +138,16 @@ fn model_refuses_bad_photos_and_writes_nothing() {
     let cut = dir.join("cut.png");
     write_photo(&cut, &photo(puff(15.0, 60.0)));
     run(&cut, None, &["cut.png", "left edge", "--allow-cut"]);
+    // The same refusal from an estimate without a scene, before anything is written.
+    let args = [
+        "estimate",
+        "--photo",
+        cut.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    check_error(&args, "left edge");
+    assert!(entries(&out).is_empty(), "{:?}", entries(&out));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
