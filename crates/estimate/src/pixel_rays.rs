@@ -193,7 +193,7 @@ impl<'a> PixelEvaluator<'a> {
 
 /// How many sub-pixel rays a side a pixel needs: as many as the voxels one pixel spans at the
 /// cloud, doubled (two rays a voxel resolve the trilinear density's detail), up to
-/// [`MAX_SUPERSAMPLING`]; at least [`MIN_SUPERSAMPLING`] when `pixel_by_pixel` (the photo's
+/// [`MAX_SUPERSAMPLING`]; at least `MIN_SUPERSAMPLING` (3) when `pixel_by_pixel` (the photo's
 /// pixels are compared with the render's one by one, and the cloud's silhouette crosses pixels
 /// however coarse its detail), at least 1 when only the distributions are compared.
 pub fn supersampling(

@@ -11,8 +11,8 @@
 //! the median error under 0.3 %; where the sky is read from the photo (a sky outside the scene's
 //! models), 5 % and 2 %; the paper's algorithm is reported, not bounded.
 
-mod cases;
-mod photo;
+pub(crate) mod cases;
+pub(crate) mod photo;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
