@@ -3,21 +3,22 @@
 //! - `synth --seed N --out DIR [--noisy-jpeg]`: write a complete synthetic case (volume, scene,
 //!   truth, photo, mask); with `--noisy-jpeg` the photo is `photo.jpg`, with sensor noise and
 //!   JPEG compression.
-//! - `validate [--quick] [--only MODE]`: estimate seeded synthetic cases back, print a table of
-//!   truth, estimate and relative error, and fail when any parameter is off by more than its
-//!   case's bound: 2 % for the exact photos (modes `mask`, `masksky` and `auto`), 5 % for the
-//!   noisy JPEG photos (mode `jpeg`), 2 % and 2 degrees of sun direction for the cases whose
-//!   scene hides the sun (mode `nosun`). `--only MODE` runs the cases of one mode; `--compare auto|pixels|
-//!   histograms` sets how each estimate compares the render with the photo (default auto).
+//! - `validate [--quick] [--set tuning|held-out|all] [--only TEXT] [--sub-pixels K]`: render
+//!   seeded cases with the independent reference renderer, estimate them back with several masks
+//!   and comparisons, print one table and fail over a bound (see `validate/mod.rs`).
 //! - `model-check [--only TEXT] [--no-big]`: model the volume from photos (synthetic ones of known
 //!   volumes, the shared real ones, a 12-megapixel one), estimate on it with the sun hidden, and
 //!   print the render's error, eq. 5, the sun's error and the time (see `model_check.rs`).
 //! - `mask-score --data DIR [--part tune|holdout|all] [--max-size N] [--only SET] [--dump DIR]`:
 //!   score the automatic cloud mask against hand-made ground truth (see `mask_score.rs`).
+//! - `render-bench [--cloudfit BIN[,BIN...]] [--only TEXT] [--repeats N]`: time `cloudfit render`
+//!   on a small and a frame-filling paper-scale cloud, an empty sky and a 12-megapixel frame, with
+//!   each image's error against the reference renderer (see `render_bench.rs`).
 
 mod mask_score;
 mod model_check;
 mod probe_job;
+mod render_bench;
 #[cfg(test)]
 mod tidy;
 mod validate;
@@ -89,6 +90,14 @@ fn main() -> anyhow::Result<()> {
             no_big: flag("--no-big"),
         }),
         Some("mask-score") => mask_score::run(&args[1..]),
+        Some("render-bench") => render_bench::run(&render_bench::Options {
+            binaries: value("--cloudfit").map_or_else(
+                || vec![Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/release/cloudfit")],
+                |list| list.split(',').map(PathBuf::from).collect(),
+            ),
+            only: value("--only"),
+            repeats: value("--repeats").map_or(Ok(3), |v| v.parse())?,
+        }),
         Some("bench") => bench(flag("--quick"), value("--only").as_deref()),
         Some("bench-one") => bench_one(
             args.get(1).map(String::as_str).unwrap_or_default(),
@@ -138,6 +147,9 @@ fn main() -> anyhow::Result<()> {
             );
             eprintln!("       cargo xtask bench [--quick] [--only TEXT]");
             eprintln!("       cargo xtask model-check [--only TEXT] [--no-big]");
+            eprintln!(
+                "       cargo xtask render-bench [--cloudfit BIN[,BIN...]] [--only TEXT] [--repeats N]"
+            );
             eprintln!(
                 "       cargo xtask mask-score --data DIR [--part tune|holdout|all] [--max-size N] [--only SET] [--dump DIR]"
             );

@@ -150,7 +150,7 @@ impl<'a> Stage<'a> {
         Medium::new(self.grid, self.occupancy.as_ref())
     }
 
-    /// The sun density depth for `sun_direction`.
+    /// The sun density depth for `sun_direction`, at every point this stage's camera can see.
     ///
     /// # Errors
     /// [`EstimateError::Setup`] for a zero or non-finite direction.
@@ -159,7 +159,7 @@ impl<'a> Stage<'a> {
         sun_direction: DVec3,
         config: &SunDepthConfig,
     ) -> Result<SunDepth, EstimateError> {
-        SunDepth::new(&self.medium(), sun_direction, config)
+        SunDepth::new_in_view(&self.medium(), sun_direction, config, &self.camera)
             .map_err(|e| EstimateError::Setup(e.to_string()))
     }
 

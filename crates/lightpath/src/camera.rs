@@ -1,5 +1,6 @@
 //! The pinhole camera of docs/CONVENTIONS.md section 3.
 
+use cloudfit_volume::Aabb;
 use glam::DVec3;
 
 use crate::LightpathError;
@@ -114,6 +115,39 @@ impl Camera {
     /// Number of pixels.
     pub fn pixel_count(&self) -> usize {
         self.width * self.height
+    }
+
+    /// Whether a ray of this camera (through any point of its image) may meet `bounds`: false
+    /// only when the box lies wholly behind the camera or wholly beyond one side of the view
+    /// frustum. Conservative: a box near a frustum's corner may be reported visible though no
+    /// ray meets it.
+    pub fn may_see(&self, bounds: &Aabb) -> bool {
+        let tan_y = self.tan_half_fov_y;
+        let tan_x = tan_y * self.width as f64 / self.height as f64;
+        // Per plane, whether every corner so far is outside it: behind, right, left, top, bottom.
+        let mut outside = [true; 5];
+        for corner_idx in 0..8 {
+            let pick =
+                |bit: usize, min: f64, max: f64| if corner_idx & bit == 0 { min } else { max };
+            let corner = DVec3::new(
+                pick(1, bounds.min.x, bounds.max.x),
+                pick(2, bounds.min.y, bounds.max.y),
+                pick(4, bounds.min.z, bounds.max.z),
+            );
+            let d = corner - self.position;
+            let (x, y, z) = (d.dot(self.right), d.dot(self.up), d.dot(self.forward));
+            let sides = [
+                z <= 0.0,
+                x > z * tan_x,
+                x < -z * tan_x,
+                y > z * tan_y,
+                y < -z * tan_y,
+            ];
+            for (out, side) in outside.iter_mut().zip(sides) {
+                *out &= side;
+            }
+        }
+        !outside.iter().any(|&out| out)
     }
 
     /// Unit direction of the ray through the centre of pixel `(x, y)`.

@@ -120,6 +120,30 @@ impl<'a> Medium<'a> {
         self.bounds
     }
 
+    /// Calls `visit` with the world box of every occupied block of the occupancy (density
+    /// may be above 0 only inside them), or once with [`Medium::bounds`] without an occupancy.
+    pub fn occupied_boxes(&self, mut visit: impl FnMut(Aabb)) {
+        let Some(occupancy) = self.occupancy else {
+            if let Some(bounds) = self.bounds {
+                visit(bounds);
+            }
+            return;
+        };
+        let [na, nb, nc] = occupancy.dims();
+        let size = occupancy.block_size();
+        for a in 0..na {
+            for b in 0..nb {
+                for c in 0..nc {
+                    if occupancy.max_density(a, b, c) > 0.0 {
+                        let min =
+                            occupancy.origin() + size * DVec3::new(a as f64, b as f64, c as f64);
+                        visit(Aabb::new(min, min + size));
+                    }
+                }
+            }
+        }
+    }
+
     /// Calls `push(t0, t1)` for the sub-intervals of `[t_min, t_max]` along `origin + t *
     /// direction` that lie in the non-empty box and cross blocks the occupancy marks occupied, in
     /// increasing `t`. Outside them the density is exactly 0.

@@ -5,7 +5,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::{
-    LightpathError, Medium,
+    Camera, LightpathError, Medium,
     cells::{CellPolynomial, CellWalk, LineSlope, lattice_point},
     march::line_density_depth_along,
 };
@@ -118,6 +118,31 @@ impl SunDepth {
         direction: DVec3,
         config: &SunDepthConfig,
     ) -> Result<Self, LightpathError> {
+        Self::build(medium, direction, config, None)
+    }
+
+    /// [`SunDepth::new`] for the points that `view`'s rays can reach: only the lattice rays
+    /// whose shadow column holds an occupied block in the view frustum are walked; the others
+    /// read 0. Every depth at a point of such a block is [`SunDepth::new`]'s, bit for bit (the
+    /// rays stay where they were), and a frame that shows no cloud costs no walk.
+    ///
+    /// # Errors
+    /// As [`SunDepth::new`].
+    pub fn new_in_view(
+        medium: &Medium<'_>,
+        direction: DVec3,
+        config: &SunDepthConfig,
+        view: &Camera,
+    ) -> Result<Self, LightpathError> {
+        Self::build(medium, direction, config, Some(view))
+    }
+
+    fn build(
+        medium: &Medium<'_>,
+        direction: DVec3,
+        config: &SunDepthConfig,
+        view: Option<&Camera>,
+    ) -> Result<Self, LightpathError> {
         if !(direction.is_finite() && direction.length() > 0.0) {
             return Err(LightpathError::Sun(format!(
                 "sun direction {direction} must be finite and non-zero"
@@ -199,10 +224,14 @@ impl SunDepth {
             plane_spacing,
             spacing,
         };
+        let needed = view.map(|camera| lattice.rays_in_view(medium, camera));
         // Rays are independent, so the result does not depend on the threads.
         let per_ray: Vec<(u32, Vec<[f32; 4]>)> = (0..n_rays)
             .into_par_iter()
             .map_init(Vec::new, |intervals: &mut Vec<(f64, f64)>, ray_idx| {
+                if needed.as_ref().is_some_and(|needed| !needed[ray_idx]) {
+                    return (0, Vec::new());
+                }
                 let (ia, ib) = (ray_idx / lattice.rays[1], ray_idx % lattice.rays[1]);
                 let origin = axis_a * (lattice.corner[0] + ia as f64 * spacing)
                     + axis_b * (lattice.corner[1] + ib as f64 * spacing)
@@ -227,6 +256,43 @@ impl SunDepth {
             lattice.nodes.extend_from_slice(&ray_nodes);
         }
         Ok(lattice)
+    }
+
+    /// Per lattice ray, whether a point of an occupied block that `camera` may see lies in the
+    /// lattice cells around it, which a lookup there reads (with one spare ray on each side).
+    fn rays_in_view(&self, medium: &Medium<'_>, camera: &Camera) -> Vec<bool> {
+        let [na, nb] = self.rays;
+        let mut needed = vec![false; na * nb];
+        medium.occupied_boxes(|block| {
+            if !camera.may_see(&block) {
+                return;
+            }
+            let mut lo = [f64::INFINITY; 2];
+            let mut hi = [f64::NEG_INFINITY; 2];
+            for corner_idx in 0..8 {
+                let pick =
+                    |bit: usize, min: f64, max: f64| if corner_idx & bit == 0 { min } else { max };
+                let corner = DVec3::new(
+                    pick(1, block.min.x, block.max.x),
+                    pick(2, block.min.y, block.max.y),
+                    pick(4, block.min.z, block.max.z),
+                );
+                for (axis_idx, axis) in [self.axis_a, self.axis_b].into_iter().enumerate() {
+                    let f = (corner.dot(axis) - self.corner[axis_idx]) * self.inverse_spacing;
+                    lo[axis_idx] = lo[axis_idx].min(f);
+                    hi[axis_idx] = hi[axis_idx].max(f);
+                }
+            }
+            let range = |axis: usize, n: usize| {
+                let first = (lo[axis].floor() - 1.0).max(0.0) as usize;
+                let last = (hi[axis].floor() + 2.0).clamp(0.0, n as f64 - 1.0) as usize;
+                first..=last
+            };
+            for ia in range(0, na) {
+                needed[ia * nb..(ia + 1) * nb][range(1, nb)].fill(true);
+            }
+        });
+        needed
     }
 
     /// The unit direction toward the sun.

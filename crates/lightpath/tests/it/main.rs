@@ -164,3 +164,50 @@ fn samples_of_chosen_pixels_are_the_cloud_pixels_own_and_none_for_the_sky() {
         all.samples(5).0.len() + all.samples(0).0.len()
     );
 }
+
+/// The lattice built for a view walks only the rays behind what the view holds: the depths
+/// there are the whole lattice's to the bit, and a view of empty sky walks none.
+#[test]
+fn sun_depth_in_view_is_the_whole_lattice_where_the_view_sees() {
+    let grid = puffs();
+    let occupancy = Occupancy::new(&grid, 4);
+    let medium = Medium::new(&grid, Some(&occupancy));
+    let sun = DVec3::new(0.3, 0.8, -0.5).normalize();
+    let config = SunDepthConfig::default();
+    let whole = SunDepth::new(&medium, sun, &config).unwrap();
+    // A narrow camera on the cloud's left part, looking along +z: the blocks it sees, at every
+    // depth, cast a band of the sun's shadow plane (here about two thirds of the lattice).
+    let (eye, target) = (DVec3::new(14.0, 16.0, -60.0), DVec3::new(14.0, 16.0, 20.0));
+    let narrow = Camera::new(eye, target, DVec3::Y, 8.0, 64, 48).unwrap();
+    let in_view = SunDepth::new_in_view(&medium, sun, &config, &narrow).unwrap();
+    assert!(
+        4 * in_view.node_count() < 3 * whole.node_count(),
+        "{} of {} nodes",
+        in_view.node_count(),
+        whole.node_count()
+    );
+    // Along every third pixel's ray, every point with density reads the same depth.
+    let mut compared = 0;
+    for y in (0..48).step_by(3) {
+        for x in (0..64).step_by(3) {
+            let direction = narrow.ray_direction(x, y);
+            for step in 0..400 {
+                let point = eye + direction * (40.0 + 0.25 * f64::from(step));
+                if grid.sample(point) <= 0.0 {
+                    continue;
+                }
+                compared += 1;
+                assert_eq!(
+                    in_view.at_refined(&grid, point).to_bits(),
+                    whole.at_refined(&grid, point).to_bits(),
+                    "at {point}"
+                );
+            }
+        }
+    }
+    assert!(compared > 1000, "{compared} points compared");
+    // Turned away from the cloud, the camera sees none of it and nothing is walked.
+    let away = Camera::new(eye, 2.0 * eye - target, DVec3::Y, 40.0, 64, 48).unwrap();
+    let empty = SunDepth::new_in_view(&medium, sun, &config, &away).unwrap();
+    assert_eq!(empty.node_count(), 0);
+}
