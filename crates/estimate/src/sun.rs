@@ -511,6 +511,22 @@ struct Fit {
     residual: f64,
 }
 
+impl Fit {
+    /// The fit as parameters, the air's transmittance over `air_distance` turned into its
+    /// extinction.
+    fn params(&self, air_distance: f64) -> Params {
+        let air_distance = air_distance.max(1e-300);
+        Params {
+            extinction: self.extinction,
+            albedo: self.albedo,
+            ambient: self.ambient,
+            air_extinction: self
+                .transmittance
+                .map(|t| -t.max(1e-300).ln() / air_distance),
+        }
+    }
+}
+
 fn sums_for(terms: &CloudTerms, data: &PixelData, sun_color: [f64; 3]) -> [ChannelSums; 3] {
     let mut sums = [ChannelSums::default(); 3];
     for (c, s) in sums.iter_mut().enumerate() {
@@ -695,15 +711,7 @@ pub(crate) fn fit_pixels(
     let start = Instant::now();
     let mut history: Vec<FitStep> = Vec::new();
     let groups = data.group_count();
-    let air_distance = air_distance.max(1e-300);
-    let params_of = |fit: &Fit| Params {
-        extinction: fit.extinction,
-        albedo: fit.albedo,
-        ambient: fit.ambient,
-        air_extinction: fit
-            .transmittance
-            .map(|t| -t.max(1e-300).ln() / air_distance),
-    };
+    let params_of = |fit: &Fit| fit.params(air_distance);
     let fit = fit_extinction(
         &evaluator,
         &data,
@@ -756,33 +764,7 @@ pub fn estimate_sun(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<SunEstimate, EstimateError> {
     let start = Instant::now();
-    // The photo's cloud pixels that are not clipped in any channel, a stratified subset.
-    let block = config.pixel_block.max(1);
-    let width = stage.camera.width();
-    let chosen = usable_pixels(photo, photo_mask, config.pixels, width, block);
-    let medium = stage.medium();
-    let paths = ViewPaths::new(
-        &medium,
-        &stage.camera,
-        &chosen,
-        &ViewConfig {
-            step: config.view_step,
-        },
-    )
-    .map_err(|e| EstimateError::Setup(e.to_string()))?;
-    let paths_pixels = paths.cloud_pixels();
-    let (data, kept) = PixelData::grouped(
-        paths_pixels,
-        width,
-        block,
-        |k| photo[paths_pixels[k] as usize],
-        |k| sky[paths_pixels[k] as usize],
-    );
-    enough_groups(
-        &data,
-        block,
-        "the sun's direction cannot be estimated (check the camera, or give sun.direction)",
-    )?;
+    let (paths, data, kept) = sun_search_pixels(stage, photo, photo_mask, sky, config)?;
     let sun_color = stage.sun_color;
     let mut evaluated = 0usize;
     let mut history: Vec<(f64, f64)> = Vec::new();
@@ -808,28 +790,18 @@ pub fn estimate_sun(
         ));
         evaluated += 1;
         progress(evaluated, total_steps);
-        let fit = match around {
-            None => fit_extinction(
-                &evaluator,
-                &data,
-                sun_color,
-                ranges,
-                6,
-                10,
-                None,
-                &mut |_| {},
-            ),
-            Some(_) => fit_extinction(
-                &evaluator,
-                &data,
-                sun_color,
-                ranges,
-                3,
-                10,
-                around,
-                &mut |_| {},
-            ),
-        };
+        // A full scan of extinction, or a narrower one around a nearby direction's best.
+        let scan = if around.is_some() { 3 } else { 6 };
+        let fit = fit_extinction(
+            &evaluator,
+            &data,
+            sun_color,
+            ranges,
+            scan,
+            10,
+            around,
+            &mut |_| {},
+        );
         let best = history
             .last()
             .map_or(f64::INFINITY, |h: &(f64, f64)| h.1)
@@ -849,81 +821,18 @@ pub fn estimate_sun(
         let fit = evaluate(direction, &config.coarse_sun, None)?;
         ranked.push((direction, fit));
     }
-    // Mean angular spacing of the spread, in radians.
-    let band = (config.max_elevation_deg.to_radians().sin()
-        - config.min_elevation_deg.to_radians().sin())
-    .abs()
-    .max(1e-6);
-    let mut spacing = (2.0 * std::f64::consts::PI * band / coarse.len().max(1) as f64).sqrt();
-    let (min_y, max_y) = (
+    let band_y = (
         config.min_elevation_deg.to_radians().sin(),
         config.max_elevation_deg.to_radians().sin(),
     );
+    // Mean angular spacing of the spread, in radians.
+    let band = (band_y.1 - band_y.0).abs().max(1e-6);
+    let mut spacing = (2.0 * std::f64::consts::PI * band / coarse.len().max(1) as f64).sqrt();
     for sun_stage in &config.stages {
         ranked.sort_by(|a, b| a.1.residual.total_cmp(&b.1.residual));
-        let mut starts: Vec<(DVec3, Fit)> = Vec::new();
-        for candidate in &ranked {
-            if starts.len() >= sun_stage.starts.max(1) {
-                break;
-            }
-            if starts
-                .iter()
-                .all(|s| s.0.angle_between(candidate.0) > 2.0 * spacing)
-            {
-                starts.push(*candidate);
-            }
-        }
         let mut refined: Vec<(DVec3, Fit)> = Vec::new();
-        for (start_direction, start_fit) in starts {
-            let axis_a = start_direction
-                .cross(DVec3::Y)
-                .try_normalize()
-                .unwrap_or(DVec3::X);
-            let axis_b = axis_a.cross(start_direction);
-            // A point of the plane tangent at the start, as a direction inside the band.
-            let direction_at = |x: [f64; 2]| -> DVec3 {
-                let d = (start_direction + axis_a * x[0] + axis_b * x[1]).normalize();
-                let y = d.y.clamp(min_y, max_y);
-                let r = (1.0 - y * y).max(0.0).sqrt();
-                let horizontal = DVec3::new(d.x, 0.0, d.z)
-                    .try_normalize()
-                    .unwrap_or(DVec3::Z);
-                DVec3::new(horizontal.x * r, y, horizontal.z * r)
-            };
-            let mut failure: Option<EstimateError> = None;
-            // The start's residual came from another lattice: compare within this stage only.
-            let mut best: Option<(DVec3, Fit)> = None;
-            let mut last_extinction = start_fit.extinction;
-            let step = sun_stage.step_deg.to_radians();
-            nelder_mead_2d(
-                |x| {
-                    if failure.is_some() {
-                        return f64::INFINITY;
-                    }
-                    let direction = direction_at(x);
-                    match evaluate(direction, &sun_stage.lattice, Some(last_extinction)) {
-                        Ok(fit) => {
-                            last_extinction = fit.extinction;
-                            if best.is_none_or(|b| fit.residual < b.1.residual) {
-                                best = Some((direction, fit));
-                            }
-                            fit.residual
-                        }
-                        Err(e) => {
-                            failure = Some(e);
-                            f64::INFINITY
-                        }
-                    }
-                },
-                [0.0, 0.0],
-                step,
-                sun_stage.evaluations,
-                1e-5,
-            );
-            if let Some(e) = failure {
-                return Err(e);
-            }
-            refined.push(best.unwrap_or((start_direction, start_fit)));
+        for start in distinct_starts(&ranked, sun_stage.starts.max(1), 2.0 * spacing) {
+            refined.push(refine_direction(start, sun_stage, band_y, &mut evaluate)?);
         }
         ranked = refined;
         spacing = sun_stage.step_deg.to_radians();
@@ -935,42 +844,163 @@ pub fn estimate_sun(
         ));
     };
     let (azimuth_deg, elevation_deg) = angles_of(direction);
-    let air_distance = stage.air_distance.max(1e-300);
     Ok(SunEstimate {
-        method: format!(
-            "pixel-wise least squares over {} cloud pixels: {} directions spread over elevations {}..{} deg (sun lattice {} voxels), then Nelder-Mead {}",
-            kept.len(),
-            coarse.len(),
-            config.min_elevation_deg,
-            config.max_elevation_deg,
-            config.coarse_sun.lattice_spacing,
-            config
-                .stages
-                .iter()
-                .map(|st| format!(
-                    "from the best {} ({} evaluations, lattice {} voxels)",
-                    st.starts, st.evaluations, st.lattice.lattice_spacing
-                ))
-                .collect::<Vec<_>>()
-                .join(", then ")
-        ),
+        method: method_text(config, kept.len(), coarse.len()),
         direction: direction.to_array(),
         azimuth_deg,
         elevation_deg,
-        pixel_fit: Params {
-            extinction: fit.extinction,
-            albedo: fit.albedo,
-            ambient: fit.ambient,
-            air_extinction: fit
-                .transmittance
-                .map(|t| -t.max(1e-300).ln() / air_distance),
-        },
+        pixel_fit: fit.params(stage.air_distance),
         rms_residual: rms_of(fit.residual),
         pixels: kept.len(),
         directions_evaluated: evaluated,
         seconds: start.elapsed().as_secs_f64(),
         history,
     })
+}
+
+/// The sun search's pixels: the photo's cloud pixels that are not clipped in any channel (a
+/// stratified subset), their view paths, and the photo and sky of those that see the volume's
+/// cloud, grouped in blocks, with the kept paths.
+///
+/// # Errors
+/// [`EstimateError::Setup`] when the paths cannot be traced, [`EstimateError::Input`] when too
+/// few blocks see the cloud.
+fn sun_search_pixels(
+    stage: &Stage,
+    photo: &[[f32; 3]],
+    photo_mask: &[bool],
+    sky: &[[f32; 3]],
+    config: &SunSearchConfig,
+) -> Result<(ViewPaths, PixelData, Vec<u32>), EstimateError> {
+    let block = config.pixel_block.max(1);
+    let width = stage.camera.width();
+    let chosen = usable_pixels(photo, photo_mask, config.pixels, width, block);
+    let paths = ViewPaths::new(
+        &stage.medium(),
+        &stage.camera,
+        &chosen,
+        &ViewConfig {
+            step: config.view_step,
+        },
+    )
+    .map_err(|e| EstimateError::Setup(e.to_string()))?;
+    let paths_pixels = paths.cloud_pixels();
+    let (data, kept) = PixelData::grouped(
+        paths_pixels,
+        width,
+        block,
+        |k| photo[paths_pixels[k] as usize],
+        |k| sky[paths_pixels[k] as usize],
+    );
+    enough_groups(
+        &data,
+        block,
+        "the sun's direction cannot be estimated (check the camera, or give sun.direction)",
+    )?;
+    Ok((paths, data, kept))
+}
+
+/// The best-ranked candidates, at most `count`, each more than `separation` radians from
+/// those taken before it: the starts of a stage of the sun search.
+fn distinct_starts(ranked: &[(DVec3, Fit)], count: usize, separation: f64) -> Vec<(DVec3, Fit)> {
+    let mut starts: Vec<(DVec3, Fit)> = Vec::new();
+    for candidate in ranked {
+        if starts.len() >= count {
+            break;
+        }
+        if starts
+            .iter()
+            .all(|s| s.0.angle_between(candidate.0) > separation)
+        {
+            starts.push(*candidate);
+        }
+    }
+    starts
+}
+
+/// A point `x` of the plane tangent to the sky at `start` (spanned by `axes`), as a direction
+/// whose height `y` lies inside `band_y`.
+fn tangent_direction(start: DVec3, axes: [DVec3; 2], x: [f64; 2], band_y: (f64, f64)) -> DVec3 {
+    let d = (start + axes[0] * x[0] + axes[1] * x[1]).normalize();
+    let y = d.y.clamp(band_y.0, band_y.1);
+    let r = (1.0 - y * y).max(0.0).sqrt();
+    let horizontal = DVec3::new(d.x, 0.0, d.z)
+        .try_normalize()
+        .unwrap_or(DVec3::Z);
+    DVec3::new(horizontal.x * r, y, horizontal.z * r)
+}
+
+/// The pixel fit of one sun direction with a lattice, near an extinction when one is given.
+type EvaluateDirection<'a> =
+    dyn FnMut(DVec3, &SunDepthConfig, Option<f64>) -> Result<Fit, EstimateError> + 'a;
+
+/// One start of a stage of the sun search, refined by Nelder-Mead in the plane tangent at it:
+/// the best direction this stage evaluated from it (the start itself when none was better;
+/// its residual came from another lattice, so only this stage's are compared).
+fn refine_direction(
+    (start_direction, start_fit): (DVec3, Fit),
+    sun_stage: &SunStage,
+    band_y: (f64, f64),
+    evaluate: &mut EvaluateDirection<'_>,
+) -> Result<(DVec3, Fit), EstimateError> {
+    let axis_a = start_direction
+        .cross(DVec3::Y)
+        .try_normalize()
+        .unwrap_or(DVec3::X);
+    let axes = [axis_a, axis_a.cross(start_direction)];
+    let mut failure: Option<EstimateError> = None;
+    let mut best: Option<(DVec3, Fit)> = None;
+    let mut last_extinction = start_fit.extinction;
+    nelder_mead_2d(
+        |x| {
+            if failure.is_some() {
+                return f64::INFINITY;
+            }
+            let direction = tangent_direction(start_direction, axes, x, band_y);
+            match evaluate(direction, &sun_stage.lattice, Some(last_extinction)) {
+                Ok(fit) => {
+                    last_extinction = fit.extinction;
+                    if best.is_none_or(|b| fit.residual < b.1.residual) {
+                        best = Some((direction, fit));
+                    }
+                    fit.residual
+                }
+                Err(e) => {
+                    failure = Some(e);
+                    f64::INFINITY
+                }
+            }
+        },
+        [0.0, 0.0],
+        sun_stage.step_deg.to_radians(),
+        sun_stage.evaluations,
+        1e-5,
+    );
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(best.unwrap_or((start_direction, start_fit))),
+    }
+}
+
+/// How the sun search ran, for the report.
+fn method_text(config: &SunSearchConfig, pixels: usize, coarse: usize) -> String {
+    format!(
+        "pixel-wise least squares over {} cloud pixels: {} directions spread over elevations {}..{} deg (sun lattice {} voxels), then Nelder-Mead {}",
+        pixels,
+        coarse,
+        config.min_elevation_deg,
+        config.max_elevation_deg,
+        config.coarse_sun.lattice_spacing,
+        config
+            .stages
+            .iter()
+            .map(|st| format!(
+                "from the best {} ({} evaluations, lattice {} voxels)",
+                st.starts, st.evaluations, st.lattice.lattice_spacing
+            ))
+            .collect::<Vec<_>>()
+            .join(", then ")
+    )
 }
 
 #[cfg(test)]

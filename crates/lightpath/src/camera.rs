@@ -126,14 +126,7 @@ impl Camera {
         let tan_x = tan_y * self.width as f64 / self.height as f64;
         // Per plane, whether every corner so far is outside it: behind, right, left, top, bottom.
         let mut outside = [true; 5];
-        for corner_idx in 0..8 {
-            let pick =
-                |bit: usize, min: f64, max: f64| if corner_idx & bit == 0 { min } else { max };
-            let corner = DVec3::new(
-                pick(1, bounds.min.x, bounds.max.x),
-                pick(2, bounds.min.y, bounds.max.y),
-                pick(4, bounds.min.z, bounds.max.z),
-            );
+        for corner in bounds.corners() {
             let d = corner - self.position;
             let (x, y, z) = (d.dot(self.right), d.dot(self.up), d.dot(self.forward));
             let sides = [

@@ -1,6 +1,6 @@
 //! The sun density depth tau_s: how much density lies between a point and the sun.
 
-use cloudfit_volume::DensityGrid;
+use cloudfit_volume::{Aabb, DensityGrid};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -175,48 +175,7 @@ impl SunDepth {
         let Some(bounds) = medium.bounds() else {
             return Ok(lattice);
         };
-        // The box's extent in the light frame.
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for corner_idx in 0..8 {
-            let pick =
-                |bit: usize, min: f64, max: f64| if corner_idx & bit == 0 { min } else { max };
-            let corner = DVec3::new(
-                pick(1, bounds.min.x, bounds.max.x),
-                pick(2, bounds.min.y, bounds.max.y),
-                pick(4, bounds.min.z, bounds.max.z),
-            );
-            for (axis_idx, axis) in [axis_a, axis_b, direction].into_iter().enumerate() {
-                let c = corner.dot(axis);
-                lo[axis_idx] = lo[axis_idx].min(c);
-                hi[axis_idx] = hi[axis_idx].max(c);
-            }
-        }
-        // One spare ray on each side, so that interpolation near the shadow's edge sees zeros.
-        lattice.corner = [0, 1].map(|i| {
-            let corner = lo[i] - spacing;
-            let axis = [axis_a, axis_b][i];
-            match (linear[i], grid_axis(axis)) {
-                // Move the first ray down onto a plane of voxel centres, so that the planes
-                // every voxel hold rays (when the spacing divides the voxel).
-                (true, Some(m)) => {
-                    let sign = axis[m];
-                    let (origin, size) = (grid.origin()[m] * sign, grid.voxel_size()[m]);
-                    let planes = ((corner - origin) / size - 0.5).floor() - 1.0;
-                    origin + size * (planes + 0.5)
-                }
-                _ => corner,
-            }
-        });
-        lattice.rays = [0, 1].map(|a| ((hi[a] - lattice.corner[a]) / spacing).ceil() as usize + 2);
-        lattice.top = hi[2] + plane_spacing;
-        let n_rays = lattice.rays[0] * lattice.rays[1];
-        let planes = ((lattice.top - lo[2]) / plane_spacing).ceil() as usize + 2;
-        if n_rays.saturating_mul(planes) > u32::MAX as usize {
-            return Err(LightpathError::Sun(format!(
-                "sun lattice of {n_rays} rays x {planes} planes is too large; raise lattice_spacing"
-            )));
-        }
+        let n_rays = lattice.place_rays(grid, &bounds, spacing)?;
         let frame = RayFrame {
             a: axis_a / grid.voxel_size(),
             b: axis_b / grid.voxel_size(),
@@ -258,6 +217,59 @@ impl SunDepth {
         Ok(lattice)
     }
 
+    /// Places the lattice's rays over the shadow of `bounds` (the occupied box), `spacing`
+    /// apart, and its first plane above the box's sun-side top: sets `corner`, `rays` and `top`
+    /// and returns the number of rays.
+    ///
+    /// # Errors
+    /// [`LightpathError::Sun`] when the lattice would need more than 2^32 entries.
+    fn place_rays(
+        &mut self,
+        grid: &DensityGrid,
+        bounds: &Aabb,
+        spacing: f64,
+    ) -> Result<usize, LightpathError> {
+        // The box's extent in the light frame.
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for corner in bounds.corners() {
+            for (axis_idx, axis) in [self.axis_a, self.axis_b, self.direction]
+                .into_iter()
+                .enumerate()
+            {
+                let c = corner.dot(axis);
+                lo[axis_idx] = lo[axis_idx].min(c);
+                hi[axis_idx] = hi[axis_idx].max(c);
+            }
+        }
+        // One spare ray on each side, so that interpolation near the shadow's edge sees zeros.
+        self.corner = [0, 1].map(|i| {
+            let corner = lo[i] - spacing;
+            let axis = [self.axis_a, self.axis_b][i];
+            match (self.linear[i], grid_axis(axis)) {
+                // Move the first ray down onto a plane of voxel centres, so that the planes
+                // every voxel hold rays (when the spacing divides the voxel).
+                (true, Some(m)) => {
+                    let sign = axis[m];
+                    let (origin, size) = (grid.origin()[m] * sign, grid.voxel_size()[m]);
+                    let planes = ((corner - origin) / size - 0.5).floor() - 1.0;
+                    origin + size * (planes + 0.5)
+                }
+                _ => corner,
+            }
+        });
+        self.rays = [0, 1].map(|a| ((hi[a] - self.corner[a]) / spacing).ceil() as usize + 2);
+        self.top = hi[2] + self.plane_spacing;
+        let n_rays = self.rays[0] * self.rays[1];
+        let planes = ((self.top - lo[2]) / self.plane_spacing).ceil() as usize + 2;
+        if n_rays.saturating_mul(planes) > u32::MAX as usize {
+            return Err(LightpathError::Sun(format!(
+                "sun lattice of {n_rays} rays x {planes} planes is too large; raise lattice_spacing"
+            )));
+        }
+        Ok(n_rays)
+    }
+
     /// Per lattice ray, whether a point of an occupied block that `camera` may see lies in the
     /// lattice cells around it, which a lookup there reads (with one spare ray on each side).
     fn rays_in_view(&self, medium: &Medium<'_>, camera: &Camera) -> Vec<bool> {
@@ -269,14 +281,7 @@ impl SunDepth {
             }
             let mut lo = [f64::INFINITY; 2];
             let mut hi = [f64::NEG_INFINITY; 2];
-            for corner_idx in 0..8 {
-                let pick =
-                    |bit: usize, min: f64, max: f64| if corner_idx & bit == 0 { min } else { max };
-                let corner = DVec3::new(
-                    pick(1, block.min.x, block.max.x),
-                    pick(2, block.min.y, block.max.y),
-                    pick(4, block.min.z, block.max.z),
-                );
+            for corner in block.corners() {
                 for (axis_idx, axis) in [self.axis_a, self.axis_b].into_iter().enumerate() {
                     let f = (corner.dot(axis) - self.corner[axis_idx]) * self.inverse_spacing;
                     lo[axis_idx] = lo[axis_idx].min(f);

@@ -22,6 +22,20 @@ impl Aabb {
         self.max - self.min
     }
 
+    /// The eight corners; bit 0 of the index picks `max.x` over `min.x`, bit 1 y, bit 2 z.
+    pub fn corners(&self) -> [DVec3; 8] {
+        std::array::from_fn(|index| {
+            let pick = |bit: usize, axis: usize| {
+                if index & bit == 0 {
+                    self.min[axis]
+                } else {
+                    self.max[axis]
+                }
+            };
+            DVec3::new(pick(1, 0), pick(2, 1), pick(4, 2))
+        })
+    }
+
     /// Whether `point` lies inside or on the box.
     pub fn contains(&self, point: DVec3) -> bool {
         point.cmpge(self.min).all() && point.cmple(self.max).all()

@@ -76,3 +76,21 @@ fn contains_includes_the_faces() {
     assert!(!b.contains(DVec3::new(0.5, 1.0 + 1e-12, 0.5)));
     assert_eq!(b.size(), DVec3::ONE);
 }
+
+#[test]
+fn corners_are_the_eight_and_indexed_by_axis_bits() {
+    let aabb = Aabb::new(DVec3::new(-1.0, 2.0, 3.0), DVec3::new(4.0, 5.0, 9.0));
+    let corners = aabb.corners();
+    assert_eq!(corners[0], aabb.min);
+    assert_eq!(corners[7], aabb.max);
+    assert_eq!(corners[1], DVec3::new(4.0, 2.0, 3.0));
+    assert_eq!(corners[2], DVec3::new(-1.0, 5.0, 3.0));
+    assert_eq!(corners[4], DVec3::new(-1.0, 2.0, 9.0));
+    for (i, a) in corners.iter().enumerate() {
+        assert!(aabb.contains(*a));
+        assert!(
+            corners[i + 1..].iter().all(|b| b != a),
+            "corner {i} repeats"
+        );
+    }
+}
