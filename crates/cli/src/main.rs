@@ -1,7 +1,7 @@
 //! The `cloudfit` command-line tool: parse, call one library function, print.
 
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
@@ -339,26 +339,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo { out, seed } => {
             let outcome = cloudfit_estimate::run_demo(&out, seed, &mut progress_reporter())
                 .context("demo failed")?;
-            println!(
-                "{:<18} {:>10} {:>10} {:>9}",
-                "parameter", "truth", "estimate", "error"
-            );
-            for (name, truth, estimate, error) in outcome.table() {
-                println!(
-                    "{name:<18} {truth:>10.4} {estimate:>10.4} {:>8.3}%",
-                    100.0 * error
-                );
-            }
-            let t = &outcome.report.timings;
-            println!(
-                "similarity {:.5}; {:.2} s in all (precompute {:.2} s, search {:.2} s, final render {:.2} s)",
-                outcome.report.similarity,
-                t.total,
-                t.sun_depth + t.view_samples,
-                t.ga + t.refine,
-                t.final_render
-            );
-            println!("outputs in {}", out.display());
+            print_demo(&outcome, &out);
         }
         Command::Estimate {
             scene,
@@ -377,29 +358,20 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             air_range,
             out,
         } => {
-            let mut search = if paper {
-                SearchConfig::paper(seed)
-            } else {
-                SearchConfig::default_with_seed(seed)
-            };
-            if let Some(population) = population {
-                search.population = population;
-            }
-            if let Some(generations) = generations {
-                search.generations = generations;
-            }
-            search.estimate_sun = estimate_sun;
-            search.range_overrides = cloudfit_estimate::RangeOverrides {
-                extinction: extinction_range,
-                albedo: albedo_range,
-                ambient: ambient_range,
-                air_extinction: air_range,
-            };
-            match compare {
-                CompareArg::Auto => {}
-                CompareArg::Pixels => search.comparison = Comparison::Pixels,
-                CompareArg::Histograms => search.comparison = Comparison::Histograms,
-            }
+            let search = search_config(SearchArgs {
+                seed,
+                population,
+                generations,
+                paper,
+                estimate_sun,
+                compare,
+                ranges: cloudfit_estimate::RangeOverrides {
+                    extinction: extinction_range,
+                    albedo: albedo_range,
+                    ambient: ambient_range,
+                    air_extinction: air_range,
+                },
+            });
             let (scene, mask) = match scene {
                 Some(scene) => (scene, mask),
                 None => model_for_estimate(&photo, mask, max_size, &out)?,
@@ -414,44 +386,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 max_size,
             };
             let report = cloudfit_estimate::run_estimate(&job, &mut progress_reporter())?;
-            let p = &report.params;
-            println!(
-                "extinction {:.5}  albedo {:.5}  ambient {:.5}  air_extinction [{:.4}, {:.4}, {:.4}]",
-                p.extinction,
-                p.albedo,
-                p.ambient,
-                p.air_extinction[0],
-                p.air_extinction[1],
-                p.air_extinction[2]
-            );
-            for pinned in &report.pinned {
-                eprintln!(
-                    "warning: {} ended at {} ({}, a bound of its range): {}",
-                    pinned.parameter, pinned.value, pinned.bound, pinned.advice
-                );
-            }
-            if let Some(sun) = &report.sun {
-                println!(
-                    "sun direction [{:.4}, {:.4}, {:.4}] (azimuth {:.2} deg, elevation {:.2} deg), estimated in {:.2} s",
-                    sun.direction[0],
-                    sun.direction[1],
-                    sun.direction[2],
-                    sun.azimuth_deg,
-                    sun.elevation_deg,
-                    sun.seconds
-                );
-            }
-            let search = if report.generations == 0 {
-                "a pixel fit".to_string()
-            } else {
-                format!("{} generations", report.generations)
-            };
-            println!(
-                "similarity {:.5} after {search}, {:.2} s; results in {}",
-                report.similarity,
-                report.timings.total,
-                out.display()
-            );
+            print_estimate(&report, &out);
         }
         Command::Render {
             scene,
@@ -497,31 +432,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 },
             };
             let scene = cloudfit_model::run_model(&job)?;
-            let [nx, ny, nz] = scene.dims;
-            let t = &scene.timings;
-            println!(
-                "modelled {nx} x {ny} x {nz} voxels ({} with cloud) at {}x{}, field of view {:.2} deg ({}); footprint IoU {:.3}; {:.2} s",
-                scene.cloud_voxels,
-                scene.working_size.0,
-                scene.working_size.1,
-                scene.fov_y_deg,
-                fov_source_text(&scene.fov_source),
-                scene.footprint_iou,
-                t.mask
-                    + t.sky
-                    + t.shape
-                    + t.voxels
-                    + t.check
-                    + scene.preview_seconds
-                    + scene.write_seconds
-            );
-            println!(
-                "scene in {}; estimate with: cloudfit estimate --scene {} --photo {} --mask {} --out DIR",
-                out.display(),
-                scene.scene_path.display(),
-                job.photo.display(),
-                scene.mask_path.display()
-            );
+            print_model(&scene, &job, &out);
         }
         Command::Mask {
             photo,
@@ -536,20 +447,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 max_size,
             };
             let report = cloudfit_estimate::run_mask(&job)?;
-            let (w, h) = report.size;
-            let (ww, wh) = report.working_size;
-            let c = report.counts;
-            let n = (c.sky + c.cloud + c.other).max(1) as f64;
-            println!(
-                "wrote {} ({w}x{h}); found at {ww}x{wh}: cloud {:.1} %, sky {:.1} %, other {:.1} %",
-                out.display(),
-                100.0 * c.cloud as f64 / n,
-                100.0 * c.sky as f64 / n,
-                100.0 * c.other as f64 / n
-            );
-            if let Some(classes) = classes {
-                println!("wrote {}", classes.display());
-            }
+            print_mask(&report, &out, classes.as_deref());
         }
         Command::Info { volume, grid } => {
             let data = cloudfit_volume::read_volume(&volume, grid.as_deref())?;
@@ -557,4 +455,154 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// The estimate's search options from the command line.
+struct SearchArgs {
+    seed: u64,
+    population: Option<usize>,
+    generations: Option<usize>,
+    paper: bool,
+    estimate_sun: bool,
+    compare: CompareArg,
+    ranges: cloudfit_estimate::RangeOverrides,
+}
+
+/// The search configuration the estimate's options ask for.
+fn search_config(args: SearchArgs) -> SearchConfig {
+    let SearchArgs {
+        seed,
+        population,
+        generations,
+        paper,
+        estimate_sun,
+        compare,
+        ranges,
+    } = args;
+    let mut search = if paper {
+        SearchConfig::paper(seed)
+    } else {
+        SearchConfig::default_with_seed(seed)
+    };
+    if let Some(population) = population {
+        search.population = population;
+    }
+    if let Some(generations) = generations {
+        search.generations = generations;
+    }
+    search.estimate_sun = estimate_sun;
+    search.range_overrides = ranges;
+    match compare {
+        CompareArg::Auto => {}
+        CompareArg::Pixels => search.comparison = Comparison::Pixels,
+        CompareArg::Histograms => search.comparison = Comparison::Histograms,
+    }
+    search
+}
+
+/// The demo's table of truth against estimate, and its timings.
+fn print_demo(outcome: &cloudfit_estimate::DemoOutcome, out: &Path) {
+    println!(
+        "{:<18} {:>10} {:>10} {:>9}",
+        "parameter", "truth", "estimate", "error"
+    );
+    for (name, truth, estimate, error) in outcome.table() {
+        println!(
+            "{name:<18} {truth:>10.4} {estimate:>10.4} {:>8.3}%",
+            100.0 * error
+        );
+    }
+    let t = &outcome.report.timings;
+    println!(
+        "similarity {:.5}; {:.2} s in all (precompute {:.2} s, search {:.2} s, final render {:.2} s)",
+        outcome.report.similarity,
+        t.total,
+        t.sun_depth + t.view_samples,
+        t.ga + t.refine,
+        t.final_render
+    );
+    println!("outputs in {}", out.display());
+}
+
+/// The estimate's parameters, pinned parameters (on stderr), sun and similarity.
+fn print_estimate(report: &cloudfit_estimate::EstimateReport, out: &Path) {
+    let p = &report.params;
+    println!(
+        "extinction {:.5}  albedo {:.5}  ambient {:.5}  air_extinction [{:.4}, {:.4}, {:.4}]",
+        p.extinction,
+        p.albedo,
+        p.ambient,
+        p.air_extinction[0],
+        p.air_extinction[1],
+        p.air_extinction[2]
+    );
+    for pinned in &report.pinned {
+        eprintln!(
+            "warning: {} ended at {} ({}, a bound of its range): {}",
+            pinned.parameter, pinned.value, pinned.bound, pinned.advice
+        );
+    }
+    if let Some(sun) = &report.sun {
+        println!(
+            "sun direction [{:.4}, {:.4}, {:.4}] (azimuth {:.2} deg, elevation {:.2} deg), estimated in {:.2} s",
+            sun.direction[0],
+            sun.direction[1],
+            sun.direction[2],
+            sun.azimuth_deg,
+            sun.elevation_deg,
+            sun.seconds
+        );
+    }
+    let search = if report.generations == 0 {
+        "a pixel fit".to_string()
+    } else {
+        format!("{} generations", report.generations)
+    };
+    println!(
+        "similarity {:.5} after {search}, {:.2} s; results in {}",
+        report.similarity,
+        report.timings.total,
+        out.display()
+    );
+}
+
+/// What `cloudfit model` made, and how to estimate on it.
+fn print_model(scene: &cloudfit_model::ModelledScene, job: &cloudfit_model::ModelJob, out: &Path) {
+    let [nx, ny, nz] = scene.dims;
+    let t = &scene.timings;
+    println!(
+        "modelled {nx} x {ny} x {nz} voxels ({} with cloud) at {}x{}, field of view {:.2} deg ({}); footprint IoU {:.3}; {:.2} s",
+        scene.cloud_voxels,
+        scene.working_size.0,
+        scene.working_size.1,
+        scene.fov_y_deg,
+        fov_source_text(&scene.fov_source),
+        scene.footprint_iou,
+        t.mask + t.sky + t.shape + t.voxels + t.check + scene.preview_seconds + scene.write_seconds
+    );
+    println!(
+        "scene in {}; estimate with: cloudfit estimate --scene {} --photo {} --mask {} --out DIR",
+        out.display(),
+        scene.scene_path.display(),
+        job.photo.display(),
+        scene.mask_path.display()
+    );
+}
+
+/// What `cloudfit mask` wrote and the classes' shares.
+fn print_mask(report: &cloudfit_estimate::MaskReport, out: &Path, classes: Option<&Path>) {
+    let (w, h) = report.size;
+    let (ww, wh) = report.working_size;
+    let c = report.counts;
+    let n = (c.sky + c.cloud + c.other).max(1) as f64;
+    println!(
+        "wrote {} ({w}x{h}); found at {ww}x{wh}: cloud {:.1} %, sky {:.1} %, other {:.1} %",
+        out.display(),
+        100.0 * c.cloud as f64 / n,
+        100.0 * c.sky as f64 / n,
+        100.0 * c.other as f64 / n
+    );
+    if let Some(classes) = classes {
+        println!("wrote {}", classes.display());
+    }
 }
