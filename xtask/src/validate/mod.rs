@@ -17,7 +17,7 @@ pub(crate) mod photo;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, bail};
+use anyhow::bail;
 use cloudfit_estimate::{
     Comparison, DEFAULT_MAX_SIZE, EstimateInputs, EstimateJob, EstimateSetup, PrecomputeConfig,
     SearchConfig, compare,
@@ -85,6 +85,8 @@ struct Row {
     seconds: f64,
     /// The sky was read from the photo.
     photo_sky: bool,
+    /// Why the estimate failed, when it did (the row then counts as over its bound).
+    error: Option<String>,
 }
 
 /// Runs the validation and prints its table; fails when a bound is broken.
@@ -370,13 +372,25 @@ fn case_rows(
             max_size: DEFAULT_MAX_SIZE,
         };
         let t = Instant::now();
-        let (estimate, similarity, truth_similarity) =
-            estimate(&job, &case.truth).with_context(|| format!("row {label}"))?;
+        // A failed estimate is a row of the table (over every bound), not the end of the run.
+        let (worst_param, worst, similarity, truth_similarity, error) =
+            match estimate(&job, &case.truth) {
+                Ok((estimate, similarity, truth_similarity)) => {
+                    let (worst_param, worst) = compare(&case.truth, &estimate)
+                        .into_iter()
+                        .map(|(name, _, _, error)| (name, error))
+                        .fold(("", 0.0), |a, b| if b.1 > a.1 { b } else { a });
+                    (worst_param, worst, similarity, truth_similarity, None)
+                }
+                Err(e) => (
+                    "-",
+                    f64::INFINITY,
+                    f64::NAN,
+                    f64::NAN,
+                    Some(format!("{e:#}")),
+                ),
+            };
         let seconds = t.elapsed().as_secs_f64();
-        let (worst_param, worst) = compare(&case.truth, &estimate)
-            .into_iter()
-            .map(|(name, _, _, error)| (name, error))
-            .fold(("", 0.0), |a, b| if b.1 > a.1 { b } else { a });
         rows.push(Row {
             case: case.name.clone(),
             set: case.set.label(),
@@ -392,6 +406,7 @@ fn case_rows(
             truth_similarity,
             seconds,
             photo_sky: matches!(case.sky, cases::SkyKind::FromPhoto { .. }),
+            error,
         });
     }
     Ok(rows)
@@ -427,6 +442,20 @@ fn print_header() {
 }
 
 fn print_row(row: &Row) {
+    if let Some(error) = &row.error {
+        println!(
+            "{:<5} {:<8} {:<11} {:<22} {:<12} {:>4.0}% {:<7} {:<10} failed: {error}",
+            row.case,
+            row.set,
+            row.volume,
+            row.framing,
+            row.light,
+            100.0 * row.fill,
+            row.mask,
+            row.method.label(),
+        );
+        return;
+    }
     println!(
         "{:<5} {:<8} {:<11} {:<22} {:<12} {:>4.0}% {:<7} {:<10} {:>7.3}% {:<17} {:>8.5} {:>8.5} {:>6.1}",
         row.case,
@@ -450,6 +479,10 @@ fn check(rows: &[Row]) -> Vec<String> {
     let mut failures = Vec::new();
     for row in rows {
         let name = format!("{} {} {}", row.case, row.mask, row.method.label());
+        if let Some(error) = &row.error {
+            failures.push(format!("{name}: failed: {error}"));
+            continue;
+        }
         let (histogram_bound, pixel_bound) = if row.photo_sky {
             PHOTO_SKY_BOUNDS
         } else {
