@@ -100,6 +100,19 @@ fn enough_groups(data: &PixelData, block: usize, consequence: &str) -> Result<()
     )))
 }
 
+impl SunSearchConfig {
+    /// The directions the search plans to evaluate (the coarse spread, then each stage's
+    /// budget), for its progress.
+    fn planned_evaluations(&self) -> usize {
+        self.coarse_directions
+            + self
+                .stages
+                .iter()
+                .map(|st| st.starts * st.evaluations)
+                .sum::<usize>()
+    }
+}
+
 impl Default for SunSearchConfig {
     fn default() -> Self {
         Self {
@@ -769,12 +782,7 @@ pub fn estimate_sun(
     let mut evaluated = 0usize;
     let mut history: Vec<(f64, f64)> = Vec::new();
     let rms_of = |residual: f64| (residual.max(0.0) / (3 * data.group_count()) as f64).sqrt();
-    let total_steps = config.coarse_directions
-        + config
-            .stages
-            .iter()
-            .map(|st| st.starts * st.evaluations)
-            .sum::<usize>();
+    let total_steps = config.planned_evaluations();
     // One direction: its lattice, the sun depths along the kept paths, the best extinction
     // (a full scan, or a bracket around a nearby direction's best).
     let mut evaluate = |direction: DVec3,

@@ -99,6 +99,33 @@ fn ga_rays(problem: &Problem<'_>, subset: Option<&[u32]>) -> (Option<ViewSamples
     (merged, rays_per_pixel)
 }
 
+/// The genetic search's cloud terms: over the merged rays when there are any, else over the
+/// subset of pixels or every pixel; by term panels when the refinement follows and
+/// interpolates extinction.
+fn ga_cache<'a>(
+    problem: &Problem<'a>,
+    subset: Option<&'a [u32]>,
+    merged_samples: Option<&'a ViewSamples>,
+    rays_per_pixel: usize,
+) -> TermCache<'a> {
+    let config = problem.config;
+    let evaluator = match (merged_samples, subset) {
+        (Some(merged), _) => {
+            PixelEvaluator::of_rays(merged, rays_per_pixel, config.tuning.evaluator)
+        }
+        (None, Some(s)) => PixelEvaluator::with_subset(problem.samples, s, config.tuning.evaluator),
+        (None, None) => PixelEvaluator::new(problem.samples, config.tuning.evaluator),
+    };
+    if config.tuning.refine
+        && config.tuning.ga_term_panels
+        && config.tuning.evaluator.interpolate_extinction
+    {
+        TermCache::with_panels(evaluator)
+    } else {
+        TermCache::new(evaluator)
+    }
+}
+
 /// Runs the genetic phase, each generation into `history` and `progress`.
 pub(super) fn run(
     problem: &Problem<'_>,
@@ -111,23 +138,13 @@ pub(super) fn run(
     let ga_objective = objective(config.tuning.ga_metric);
     // Eq. 5 of the best individual, for the history, when the search scores by another metric.
     let ga_paper_objective = objective(Metric::Similarity);
-    let samples = problem.samples;
     let (merged_samples, rays_per_pixel) = ga_rays(problem, subset.as_deref());
-    let ga_evaluator = match (&merged_samples, &subset) {
-        (Some(merged), _) => {
-            PixelEvaluator::of_rays(merged, rays_per_pixel, config.tuning.evaluator)
-        }
-        (None, Some(s)) => PixelEvaluator::with_subset(samples, s, config.tuning.evaluator),
-        (None, None) => PixelEvaluator::new(samples, config.tuning.evaluator),
-    };
-    let mut cache = if config.tuning.refine
-        && config.tuning.ga_term_panels
-        && config.tuning.evaluator.interpolate_extinction
-    {
-        TermCache::with_panels(ga_evaluator)
-    } else {
-        TermCache::new(ga_evaluator)
-    };
+    let mut cache = ga_cache(
+        problem,
+        subset.as_deref(),
+        merged_samples.as_ref(),
+        rays_per_pixel,
+    );
     let settings = ga_settings(config);
     let scoreboard = std::cell::RefCell::new(Scoreboard::default());
     let ga = crate::ga_bridge::run(

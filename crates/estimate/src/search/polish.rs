@@ -108,20 +108,8 @@ pub(super) fn run(
                 return false;
             }
             iteration += 1;
-            history.push(HistoryEntry {
-                seconds: problem.start.elapsed().as_secs_f64(),
-                generation: steps + iteration,
-                best: -value,
-                mean: f64::NAN,
-                own: f64::NAN,
-                phase: Phase::Polish,
-            });
-            progress(&Progress {
-                phase: Phase::Polish,
-                step: evaluations.get(),
-                total: config.tuning.polish_evaluations,
-                best: -value,
-            });
+            let step = (steps + iteration, evaluations.get());
+            record_step(problem, step, -value, history, progress);
             true
         },
     );
@@ -133,4 +121,29 @@ pub(super) fn run(
         evaluation,
         evaluations: evaluations.get() + 2,
     }
+}
+
+/// One polish step in the history and the progress: `step` is the history's step number and
+/// the evaluations so far, `similarity` the best eq. 5.
+fn record_step(
+    problem: &Problem<'_>,
+    (generation, evaluations): (usize, usize),
+    similarity: f64,
+    history: &mut Vec<HistoryEntry>,
+    progress: &mut dyn FnMut(&Progress),
+) {
+    history.push(HistoryEntry {
+        seconds: problem.start.elapsed().as_secs_f64(),
+        generation,
+        best: similarity,
+        mean: f64::NAN,
+        own: f64::NAN,
+        phase: Phase::Polish,
+    });
+    progress(&Progress {
+        phase: Phase::Polish,
+        step: evaluations,
+        total: problem.config.tuning.polish_evaluations,
+        best: similarity,
+    });
 }
