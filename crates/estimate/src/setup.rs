@@ -198,6 +198,56 @@ pub struct EstimateSetup<'a> {
     pub timings: Timings,
 }
 
+/// The facts of the photo known before anything is traced: whether the sky level is fitted,
+/// and the block size by which pixels are compared.
+fn first_facts(job: &EstimateJob, inputs: &EstimateInputs, config: &SearchConfig) -> PhotoFacts {
+    let (w, h) = (inputs.work_photo.width, inputs.work_photo.height);
+    let resized = (w, h) != (inputs.photo.width, inputs.photo.height);
+    PhotoFacts {
+        fit_sky_level: inputs.sky_from_photo(),
+        // A JPEG drops fine detail, and a photo shrunk to the working size holds area
+        // means: both are compared by block means.
+        pixel_block: match config.tuning.sun.pixel_block {
+            0 if is_jpeg(&job.photo) || resized => 4,
+            0 => 1,
+            block => block,
+        },
+        ..PhotoFacts::default()
+    }
+}
+
+/// The photo's pixels that are compared: the working mask, or, for another cloud under an
+/// automatic mask, its pixels that depart visibly from the sky (noted in `facts`).
+///
+/// # Errors
+/// [`EstimateError::Input`] when no pixel of the mask departs visibly from the sky.
+fn compared_photo_mask(
+    job: &EstimateJob,
+    inputs: &EstimateInputs,
+    config: &SearchConfig,
+    choice: &ComparisonChoice,
+    sky_image: &[[f32; 3]],
+    facts: &mut PhotoFacts,
+) -> Result<Vec<bool>, EstimateError> {
+    if job.mask.is_some() || choice.pixels || choice.same_pixels || config.paper {
+        return Ok(inputs.work_mask.clone());
+    }
+    // Another cloud, an automatic mask: it holds what departs visibly from the sky, with holes
+    // filled; compare the photo's pixels that depart from the render's sky by the visibility
+    // threshold, and the render's likewise, so both sides hold the same kind of pixel.
+    let compared_mask = visible_in_photo(&inputs.work_mask, &inputs.work_photo.codes, sky_image);
+    let compared = compared_mask.iter().filter(|&&m| m).count();
+    if compared == 0 {
+        return Err(EstimateError::Input(format!(
+            "{}: no pixel of the cloud mask departs visibly from the sky",
+            job.photo.display()
+        )));
+    }
+    facts.visibility_threshold = Some(VISIBILITY_THRESHOLD);
+    facts.photo_cloud_pixels = Some(compared);
+    Ok(compared_mask)
+}
+
 impl<'a> EstimateSetup<'a> {
     /// Finds the sun (when the scene gives none, or when asked), traces the light paths and
     /// chooses how to compare.
@@ -213,18 +263,7 @@ impl<'a> EstimateSetup<'a> {
         let (w, h) = (inputs.work_photo.width, inputs.work_photo.height);
         let mut config = job.search.clone();
         config.ranges = resolved_ranges(&config, &inputs.scene.ranges);
-        let resized = (w, h) != (inputs.photo.width, inputs.photo.height);
-        let mut facts = PhotoFacts {
-            fit_sky_level: inputs.sky_from_photo(),
-            // A JPEG drops fine detail, and a photo shrunk to the working size holds area
-            // means: both are compared by block means.
-            pixel_block: match config.tuning.sun.pixel_block {
-                0 if is_jpeg(&job.photo) || resized => 4,
-                0 => 1,
-                block => block,
-            },
-            ..PhotoFacts::default()
-        };
+        let mut facts = first_facts(job, inputs, &config);
         let stage = Stage::new(
             &inputs.scene,
             w,
@@ -262,24 +301,8 @@ impl<'a> EstimateSetup<'a> {
             h,
             sun_estimated,
         );
-        let mut compared_mask = inputs.work_mask.clone();
-        if job.mask.is_none() && !choice.pixels && !choice.same_pixels && !config.paper {
-            // Another cloud, an automatic mask: it holds what departs visibly from the sky,
-            // with holes filled; compare the photo's pixels that depart from the render's sky
-            // by the visibility threshold, and the render's likewise, so both sides hold the
-            // same kind of pixel.
-            compared_mask =
-                visible_in_photo(&inputs.work_mask, &inputs.work_photo.codes, &sky_image);
-            let compared = compared_mask.iter().filter(|&&m| m).count();
-            if compared == 0 {
-                return Err(EstimateError::Input(format!(
-                    "{}: no pixel of the cloud mask departs visibly from the sky",
-                    job.photo.display()
-                )));
-            }
-            facts.visibility_threshold = Some(VISIBILITY_THRESHOLD);
-            facts.photo_cloud_pixels = Some(compared);
-        }
+        let compared_mask =
+            compared_photo_mask(job, inputs, &config, &choice, &sky_image, &mut facts)?;
         let k = config.tuning.sub_pixels.unwrap_or_else(|| {
             crate::supersampling(
                 &stage.camera,
