@@ -153,8 +153,18 @@ pub(super) fn run(
             }
         }
     });
-    // In the order of the starts: the same history and winner as one after the other, eq. 5
-    // at the closest point so far beside its distance.
+    in_start_order(problem, outcomes, full_panels, generations, history)
+}
+
+/// The starts' outcomes in the order of the starts: the same history and winner as one after
+/// the other would give, eq. 5 at the closest point so far beside its distance.
+fn in_start_order(
+    problem: &Problem<'_>,
+    outcomes: Vec<(Refined, Vec<StepRecord>)>,
+    full_panels: &PanelCache,
+    generations: usize,
+    history: &mut Vec<HistoryEntry>,
+) -> RefinementOutcome {
     let mut winner: Option<Refined> = None;
     let mut closest: Option<Step> = None;
     let mut spent = 0usize;
