@@ -211,9 +211,8 @@ pub const NARROWING_TOLERANCE: f64 = 1e-3;
 pub const NARROWING_HALF_WIDTH: f64 = 0.01;
 
 /// Width to which [`TransportObjective::best_air`]'s golden-section search brackets the air
-/// extinction (1e-6 before the fourth session, about five more histograms a channel and step).
-/// With it and 5 golden-section iterations in the genetic search (8 before), the worst error of
-/// `cargo xtask validate --only mask --compare histograms` went 0.027 -> 0.044 %.
+/// extinction: finer costs histograms in every step and moves no estimate beyond the search's
+/// own error (docs/PERFORMANCE.md).
 pub const AIR_TOLERANCE: f64 = 1e-5;
 
 /// For the air searches' tests: `n` pixels of random cloud terms (seeded) in front of a sky that
@@ -234,24 +233,21 @@ pub(crate) fn air_search_case(seed: u64, n: usize) -> (CloudTerms, Vec<f32>) {
 }
 
 /// Width to which [`TransportObjective::best_air`] brackets the sky's relative level when
-/// [`TransportObjective::fit_sky_level`] lets it float (1e-6 before the fourth session; an 8-bit
-/// sky fixes its level only to about 0.5 %).
+/// [`TransportObjective::fit_sky_level`] lets it float: an 8-bit sky fixes its level only to
+/// about 0.5 %, so a finer bracket buys nothing.
 pub const SKY_LEVEL_TOLERANCE: f64 = 1e-4;
 
 /// From this many pixels on, [`TransportObjective`] bins a histogram in two halves in parallel.
 const PARALLEL_BINNING_PIXELS: usize = 8192;
 
-/// The default of [`TransportObjective::air_scan_pixels`] (the refinement's scan). On the
-/// paper-scale case (`cargo bench -p cloudfit-estimate`, one run on the fifth session's day) a
-/// refinement step's air search over the 28 500 cloud pixels (every 7th scanned) takes 2.71 ms
-/// instead of 3.97 ms.
+/// The default of [`TransportObjective::air_scan_pixels`] (the refinement's scan): the scan
+/// only brackets the air, so a subset of the cloud pixels finds the same bracket for less
+/// (docs/PERFORMANCE.md has the timings).
 pub const AIR_SCAN_PIXELS: usize = 4000;
 
 /// The default of the genetic search's [`crate::AirSearch::scan_pixels`], which only has to find
-/// the refinement's basin. Three alternating runs of `xtask bench-one histograms`: the genetic
-/// search took 0.77 to 0.86 s with 2 000 against 0.93 to 0.99 s with 4 000, both at a worst
-/// error of 0.005 %; `validate --only mask --compare histograms`: worst 0.028 % against
-/// 0.044 %.
+/// the refinement's basin, so fewer pixels than the refinement's scan suffice
+/// (docs/PERFORMANCE.md has the timings).
 pub const GA_AIR_SCAN_PIXELS: usize = 2000;
 
 /// The counts of `n` pixels that `bin(first, last, counts)` bins into four interleaved
