@@ -579,6 +579,26 @@ pub fn fill_sky_along(
         let m = up(p);
         [0, 1, 2].map(|c| (model[c][0] * (1.0 - m) + model[c][1] * m) as f32)
     };
+    Ok(model_plus_filled_residual(
+        linear,
+        width,
+        height,
+        fill_region,
+        model_at,
+    ))
+}
+
+/// The sky model `model_at` plus its residual from the photo, the residual filled harmonically
+/// over `fill_region` (where the photo shows no sky): the model's shape where nothing is seen,
+/// the photo's own departures from it carried smoothly in from the region's edge. Outside the
+/// region the photo's `linear` radiance is kept.
+fn model_plus_filled_residual(
+    linear: &[[f32; 3]],
+    width: usize,
+    height: usize,
+    fill_region: &[bool],
+    model_at: impl Fn(usize) -> [f32; 3],
+) -> Vec<[f32; 3]> {
     let residual: Vec<[f32; 3]> = (0..width * height)
         .map(|p| {
             let fitted = model_at(p);
@@ -594,7 +614,7 @@ pub fn fill_sky_along(
         true,
         SKY_SMOOTH_RADIUS,
     );
-    Ok((0..width * height)
+    (0..width * height)
         .map(|p| {
             if fill_region[p] {
                 let fitted = model_at(p);
@@ -603,7 +623,7 @@ pub fn fill_sky_along(
                 linear[p]
             }
         })
-        .collect())
+        .collect()
 }
 
 /// The sky behind a photo's cloud as a [`Sky::Image`]: the photo decoded to linear RGB, its

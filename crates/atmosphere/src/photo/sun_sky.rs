@@ -7,7 +7,7 @@
 //! seen against the glow then looks as if the air before it were hazier. A radial term around the
 //! sun, fitted where the glow shows, carries its shape behind the cloud.
 
-use super::{PhotoError, SKY_SMOOTH_RADIUS, check_size, fill};
+use super::{PhotoError, check_size, model_plus_filled_residual};
 
 /// Angular widths, in degrees, of the glows `exp(-(angle to the sun / width)^2)` of the model.
 const GLOW_WIDTHS_DEG: [f64; 3] = [10.0, 20.0, 40.0];
@@ -118,31 +118,13 @@ pub fn fill_sky_around_sun(
         let phi = basis(directions[p], sun);
         [0, 1, 2].map(|c| (0..TERMS).map(|i| model[c][i] * phi[i]).sum::<f64>() as f32)
     };
-    let residual: Vec<[f32; 3]> = (0..width * height)
-        .map(|p| {
-            let fitted = model_at(p);
-            [0, 1, 2].map(|c| linear[p][c] - fitted[c])
-        })
-        .collect();
-    let (filled_residual, _) = fill::harmonic_fill(
-        &residual,
+    Ok(model_plus_filled_residual(
+        linear,
         width,
         height,
         fill_region,
-        false,
-        true,
-        SKY_SMOOTH_RADIUS,
-    );
-    Ok((0..width * height)
-        .map(|p| {
-            if fill_region[p] {
-                let fitted = model_at(p);
-                [0, 1, 2].map(|c| (fitted[c] + filled_residual[p][c]).max(0.0))
-            } else {
-                linear[p]
-            }
-        })
-        .collect())
+        model_at,
+    ))
 }
 
 #[cfg(test)]
