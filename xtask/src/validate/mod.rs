@@ -442,22 +442,8 @@ fn print_header() {
 }
 
 fn print_row(row: &Row) {
-    if let Some(error) = &row.error {
-        println!(
-            "{:<5} {:<8} {:<11} {:<22} {:<12} {:>4.0}% {:<7} {:<10} failed: {error}",
-            row.case,
-            row.set,
-            row.volume,
-            row.framing,
-            row.light,
-            100.0 * row.fill,
-            row.mask,
-            row.method.label(),
-        );
-        return;
-    }
-    println!(
-        "{:<5} {:<8} {:<11} {:<22} {:<12} {:>4.0}% {:<7} {:<10} {:>7.3}% {:<17} {:>8.5} {:>8.5} {:>6.1}",
+    let what = format!(
+        "{:<5} {:<8} {:<11} {:<22} {:<12} {:>4.0}% {:<7} {:<10}",
         row.case,
         row.set,
         row.volume,
@@ -466,12 +452,18 @@ fn print_row(row: &Row) {
         100.0 * row.fill,
         row.mask,
         row.method.label(),
-        100.0 * row.worst,
-        row.worst_param,
-        row.similarity,
-        row.truth_similarity,
-        row.seconds
     );
+    match &row.error {
+        Some(error) => println!("{what} failed: {error}"),
+        None => println!(
+            "{what} {:>7.3}% {:<17} {:>8.5} {:>8.5} {:>6.1}",
+            100.0 * row.worst,
+            row.worst_param,
+            row.similarity,
+            row.truth_similarity,
+            row.seconds
+        ),
+    }
 }
 
 /// The broken bounds, one line each.
